@@ -1,0 +1,209 @@
+"""Reading labelled data in the manifest format.
+
+A dataset is a directory with ``manifest.jsonl`` and image files. Each line is one instance::
+
+    {"id": ..., "image": "images/0001.jpg", "instruction": ..., "parameters": {5 values},
+     "slots": {"task", "coverage", "target", "detail"}, "object": ..., "category": ...,
+     "surface": ..., "position": ..., "rotation": ..., "lighting": ..., "key": ...}
+
+The default world is written in this format, and a plant imports its own labelled data the same
+way. Every line is validated: an error names the file, the line and the field.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from scanhd.errors import DatasetError, InstructionError, InvalidConfigurationError
+from scanhd.profile import Level, SensorProfile
+from scanhd.validation import check_instruction
+
+MANIFEST = "manifest.jsonl"
+FIELDS = (
+    "id",
+    "image",
+    "instruction",
+    "parameters",
+    "slots",
+    "object",
+    "category",
+    "surface",
+    "position",
+    "rotation",
+    "lighting",
+    "key",
+)
+SLOT_FIELDS = ("task", "coverage", "target", "detail")
+_TEXT_FIELDS = ("id", "image", "object", "category", "surface", "position", "rotation", "lighting", "key")
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One instruction-observation-parameter instance."""
+
+    id: str
+    image: Path
+    """Absolute path of the photo."""
+    instruction: str
+    parameters: dict[str, Level]
+    slots: dict[str, str]
+    object: str
+    category: str
+    surface: str
+    position: str
+    rotation: str
+    lighting: str
+    key: str
+
+    def to_json(self, root: Path) -> dict[str, Any]:
+        """The manifest line of this sample, with the image path relative to ``root``."""
+        return {
+            "id": self.id,
+            "image": self.image.relative_to(root).as_posix(),
+            "instruction": self.instruction,
+            "parameters": self.parameters,
+            "slots": self.slots,
+            "object": self.object,
+            "category": self.category,
+            "surface": self.surface,
+            "position": self.position,
+            "rotation": self.rotation,
+            "lighting": self.lighting,
+            "key": self.key,
+        }
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """The validated samples of one directory, with their level indices."""
+
+    root: Path
+    samples: tuple[Sample, ...]
+    targets: NDArray[np.int64]
+    """Level index per sample and parameter, ``(n, P)`` in profile order."""
+    content_hash: str
+    """sha256 of the manifest bytes: identifies the training data of a model."""
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+    def __iter__(self) -> Iterator[Sample]:
+        return iter(self.samples)
+
+    def column(self, field: str) -> list[str]:
+        """One string field of every sample, for example ``key`` or ``lighting``."""
+        return [str(getattr(sample, field)) for sample in self.samples]
+
+    def subset(self, indices: NDArray[np.int64]) -> Dataset:
+        """The samples at ``indices`` (same root and hash)."""
+        return Dataset(
+            self.root,
+            tuple(self.samples[i] for i in indices),
+            self.targets[indices],
+            self.content_hash,
+        )
+
+
+def read_dataset(directory: str | Path, profile: SensorProfile) -> Dataset:
+    """Read and validate ``directory/manifest.jsonl``; raises :class:`DatasetError`."""
+    root = Path(directory).resolve()
+    manifest = root / MANIFEST
+    if not root.is_dir():
+        raise DatasetError(str(root), "no such data directory")
+    try:
+        data = manifest.read_bytes()
+    except FileNotFoundError as exc:
+        raise DatasetError(str(manifest), f"missing: a data directory needs a {MANIFEST}") from exc
+    except OSError as exc:
+        raise DatasetError(str(manifest), f"cannot be read ({exc.strerror})") from exc
+    samples: list[Sample] = []
+    targets: list[list[int]] = []
+    seen: dict[str, int] = {}
+    for number, raw_line in enumerate(data.decode("utf-8", errors="strict").splitlines(), 1):
+        if not raw_line.strip():
+            continue
+        sample, indices = _parse_line(raw_line, manifest, number, root, profile)
+        if sample.id in seen:
+            raise DatasetError(
+                str(manifest), f"duplicate id, first on line {seen[sample.id]}", number, "id"
+            )
+        seen[sample.id] = number
+        samples.append(sample)
+        targets.append(indices)
+    if not samples:
+        raise DatasetError(str(manifest), "has no samples")
+    return Dataset(
+        root,
+        tuple(samples),
+        np.asarray(targets, dtype=np.int64),
+        hashlib.sha256(data).hexdigest(),
+    )
+
+
+def _parse_line(
+    raw_line: str, manifest: Path, number: int, root: Path, profile: SensorProfile
+) -> tuple[Sample, list[int]]:
+    source = str(manifest)
+    try:
+        record = json.loads(raw_line)
+    except json.JSONDecodeError as exc:
+        raise DatasetError(source, f"not valid JSON ({exc.msg})", number) from exc
+    if not isinstance(record, dict):
+        raise DatasetError(source, "a line must be a JSON object", number)
+    missing = [name for name in FIELDS if name not in record]
+    if missing:
+        raise DatasetError(source, "missing", number, missing[0])
+    unknown = sorted(set(record) - set(FIELDS))
+    if unknown:
+        raise DatasetError(source, "not a field of the manifest format", number, unknown[0])
+    for name in _TEXT_FIELDS:
+        if not isinstance(record[name], str) or not record[name].strip():
+            raise DatasetError(source, "must be a non-empty string", number, name)
+    try:
+        instruction = check_instruction(record["instruction"])
+    except InstructionError as exc:
+        raise DatasetError(source, str(exc), number, "instruction") from exc
+    parameters = record["parameters"]
+    if not isinstance(parameters, Mapping):
+        raise DatasetError(source, "must be an object of the five parameters", number, "parameters")
+    try:
+        indices = profile.encode(parameters)
+    except InvalidConfigurationError as exc:
+        raise DatasetError(source, str(exc), number, f"parameters.{exc.field}") from exc
+    slots = record["slots"]
+    if not isinstance(slots, Mapping):
+        raise DatasetError(source, "must be an object", number, "slots")
+    for name in SLOT_FIELDS:
+        if not isinstance(slots.get(name), str) or not slots[name].strip():
+            raise DatasetError(source, "must be a non-empty string", number, f"slots.{name}")
+    extra_slots = sorted(set(slots) - set(SLOT_FIELDS))
+    if extra_slots:
+        raise DatasetError(source, "not an intent slot", number, f"slots.{extra_slots[0]}")
+    image = (root / record["image"]).resolve()
+    if not image.is_relative_to(root):
+        raise DatasetError(source, "must stay inside the data directory", number, "image")
+    if not image.is_file():
+        raise DatasetError(source, f"no such file {image}", number, "image")
+    sample = Sample(
+        id=record["id"],
+        image=image,
+        instruction=instruction,
+        parameters=profile.decode(indices),
+        slots={name: slots[name] for name in SLOT_FIELDS},
+        object=record["object"],
+        category=record["category"],
+        surface=record["surface"],
+        position=record["position"],
+        rotation=record["rotation"],
+        lighting=record["lighting"],
+        key=record["key"],
+    )
+    return sample, [indices[name] for name in profile.names]

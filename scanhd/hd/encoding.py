@@ -1,0 +1,155 @@
+"""Instruction-observation binding and random-projection sign encoding.
+
+Turns a pair of embeddings ``(e_o, e_t)`` into one bipolar hypervector ``h``. Each modality is
+standardised with statistics learned at fit time (sentence and photometric embeddings are far
+from zero-mean, and a sign projection of uncentred vectors wastes most of its dimensions), then
+projected by a seeded bipolar matrix. The binding ``B(e_o, e_t)`` comes in three forms:
+
+- ``bundle``: ``sgn(E_o e_o + E_t e_t)``, the superposition of both projections before the sign;
+  equal to a random-projection sign encoding of the concatenated embeddings.
+- ``hadamard``: ``sgn(E_o e_o) * sgn(E_t e_t)``, the binding of the two modality hypervectors;
+  its similarity kernel is the product of the per-modality kernels.
+- ``both``: half of the dimensions carry the bundle and the other half the Hadamard binding, so
+  the similarity is the mean of both kernels and the vector stays bipolar.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from scanhd.errors import NotFittedError
+from scanhd.hd.ops import FloatArray, bind, random_bipolar, sign
+
+Binding = Literal["bundle", "hadamard", "both"]
+BINDINGS: tuple[Binding, ...] = ("bundle", "hadamard", "both")
+
+
+class BindingEncoder:
+    """Encode ``(image_embedding, text_embedding)`` pairs into ``D``-dimensional hypervectors.
+
+    Args:
+        dim: hypervector dimensionality ``D``.
+        binding: one of :data:`BINDINGS`.
+        seed: seed of the projection matrices; saved with the model.
+        modalities: ``"both"``, ``"image"`` or ``"text"``; a single modality zeroes the other
+            (used by the modality ablation).
+    """
+
+    def __init__(
+        self,
+        dim: int = 10_000,
+        binding: Binding = "bundle",
+        seed: int = 0,
+        modalities: Literal["both", "image", "text"] = "both",
+    ) -> None:
+        self.dim = dim
+        self.binding = binding
+        self.seed = seed
+        self.modalities = modalities
+
+    def fit(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> BindingEncoder:
+        """Learn per-feature standardisation and draw the projections.
+
+        ``image_embeddings`` ``(n, d_o)``, ``text_embeddings`` ``(n, d_t)``.
+        """
+        if self.binding not in BINDINGS:
+            raise ValueError(f"binding must be one of {BINDINGS}, not {self.binding!r}")
+        if self.modalities not in ("both", "image", "text"):
+            raise ValueError(f"modalities must be both, image or text, not {self.modalities!r}")
+        rng = np.random.default_rng(self.seed)
+        self.image_mean_, self.image_scale_ = _standardisation(image_embeddings)
+        self.text_mean_, self.text_scale_ = _standardisation(text_embeddings)
+        self.image_projection_ = random_bipolar(self.dim, image_embeddings.shape[1], rng)
+        self.text_projection_ = random_bipolar(self.dim, text_embeddings.shape[1], rng)
+        self._prepare()
+        return self
+
+    def transform(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> FloatArray:
+        """Encode ``n`` pairs: ``(n, d_o)``, ``(n, d_t)`` -> ``(n, D)`` bipolar float32."""
+        image_part, text_part = self.project(image_embeddings, text_embeddings)
+        return self.combine(image_part, text_part)
+
+    def project(
+        self, image_embeddings: FloatArray, text_embeddings: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Standardise and project each modality: -> two ``(n, D)`` real arrays.
+
+        Split from :meth:`combine` so that a caller can cache the projection of an instruction
+        that repeats.
+        """
+        return self.project_images(image_embeddings), self.project_texts(text_embeddings)
+
+    def project_images(self, image_embeddings: FloatArray) -> FloatArray:
+        """``(n, d_o)`` -> ``(n, D)`` real pre-sign projection of the photos."""
+        self._check_fitted()
+        if self.modalities == "text":
+            return np.zeros((image_embeddings.shape[0], self.dim), dtype=np.float32)
+        standard = (image_embeddings.astype(np.float32) - self.image_mean_) * self.image_scale_
+        return standard @ self._image_matrix
+
+    def project_texts(self, text_embeddings: FloatArray) -> FloatArray:
+        """``(n, d_t)`` -> ``(n, D)`` real pre-sign projection of the instructions."""
+        self._check_fitted()
+        if self.modalities == "image":
+            return np.zeros((text_embeddings.shape[0], self.dim), dtype=np.float32)
+        standard = (text_embeddings.astype(np.float32) - self.text_mean_) * self.text_scale_
+        return standard @ self._text_matrix
+
+    def combine(self, image_part: FloatArray, text_part: FloatArray) -> FloatArray:
+        """Bind two ``(n, D)`` projections into ``(n, D)`` bipolar hypervectors."""
+        if self.binding == "bundle" or self.modalities != "both":
+            # With one modality zeroed, every binding reduces to that modality's hypervector.
+            return sign(image_part + text_part)
+        bound = bind(sign(image_part), sign(text_part))
+        if self.binding == "hadamard":
+            return bound
+        half = self.dim // 2
+        return np.concatenate([sign(image_part[:, :half] + text_part[:, :half]), bound[:, half:]], 1)
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Learned arrays, for saving."""
+        self._check_fitted()
+        return {
+            "image_mean": self.image_mean_,
+            "image_scale": self.image_scale_,
+            "text_mean": self.text_mean_,
+            "text_scale": self.text_scale_,
+            "image_projection": self.image_projection_,
+            "text_projection": self.text_projection_,
+        }
+
+    def load_state(self, arrays: dict[str, np.ndarray]) -> BindingEncoder:
+        """Restore the arrays returned by :meth:`state`."""
+        self.image_mean_ = arrays["image_mean"].astype(np.float32)
+        self.image_scale_ = arrays["image_scale"].astype(np.float32)
+        self.text_mean_ = arrays["text_mean"].astype(np.float32)
+        self.text_scale_ = arrays["text_scale"].astype(np.float32)
+        self.image_projection_ = arrays["image_projection"].astype(np.int8)
+        self.text_projection_ = arrays["text_projection"].astype(np.int8)
+        self._prepare()
+        return self
+
+    def _prepare(self) -> None:
+        # Kept transposed in float32 so that projection is one BLAS call.
+        self._image_matrix = np.ascontiguousarray(self.image_projection_.T, dtype=np.float32)
+        self._text_matrix = np.ascontiguousarray(self.text_projection_.T, dtype=np.float32)
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "image_projection_"):
+            raise NotFittedError("the binding encoder is not fitted; call fit() first")
+
+
+def _standardisation(embeddings: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Per-feature mean and scale, the scale also divided by ``sqrt(d)``.
+
+    The extra ``1/sqrt(d)`` gives each modality's projection unit variance per dimension, so
+    that neither modality drowns the other in a bundle whatever its embedding length.
+    """
+    mean = embeddings.mean(axis=0).astype(np.float32)
+    std = embeddings.std(axis=0).astype(np.float32)
+    # Constant features carry nothing; a unit std keeps them at zero after centring.
+    std = np.where(std > 1e-6, std, np.float32(1.0))
+    scale = (1.0 / (std * np.sqrt(embeddings.shape[1]))).astype(np.float32)
+    return mean, scale

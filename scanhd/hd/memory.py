@@ -1,0 +1,133 @@
+"""Associative memory of class hypervectors, trained OnlineHD-style.
+
+One memory per scanner parameter. Training has two stages (paper section 4.4):
+
+- adaptive single pass: ``C_y += lr * (1 - cos(h, C_y)) * h`` for every sample, so a sample
+  that the class already represents well adds little and common patterns do not saturate it;
+- error-driven refinement epochs: a misclassified sample reinforces its true class and is
+  subtracted from the predicted one, each weighted by ``1 - cos``.
+
+Inference is the cosine-similarity argmax over the class hypervectors.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from scanhd.errors import NotFittedError
+from scanhd.hd.ops import FloatArray, cosine_similarity
+
+IntArray = NDArray[np.int64]
+
+
+class AssociativeMemory:
+    """Class hypervectors ``prototypes_`` ``(n_classes, D)`` over classes ``0..n_classes-1``.
+
+    Args:
+        n_classes: number of classes (the parameter's levels).
+        learning_rate: ``lr`` in the update rules.
+        epochs: refinement epochs that :meth:`fit` runs after the single pass.
+        batch_size: samples whose similarities are computed against the same prototypes before
+            their updates are applied; 1 is the strictly sequential rule, larger is faster.
+        seed: seed of the sample order in refinement epochs.
+    """
+
+    def __init__(
+        self,
+        n_classes: int,
+        learning_rate: float = 0.05,
+        epochs: int = 20,
+        batch_size: int = 16,
+        seed: int = 0,
+    ) -> None:
+        self.n_classes = n_classes
+        self.learning_rate = learning_rate
+        self.epochs = epochs
+        self.batch_size = batch_size
+        self.seed = seed
+
+    def fit(self, hypervectors: FloatArray, labels: IntArray) -> AssociativeMemory:
+        """Reset, then single pass plus refinement. ``(n, D)``, ``(n,)`` -> self."""
+        self._reset(hypervectors.shape[1])
+        self.partial_fit(hypervectors, labels)
+        self.refine(hypervectors, labels, self.epochs)
+        return self
+
+    def partial_fit(self, hypervectors: FloatArray, labels: IntArray) -> FloatArray:
+        """Adaptive single pass over new samples, keeping what was learned before.
+
+        Returns each sample's update weight ``lr * (1 - cos)`` ``(n,)``: the sample's recorded
+        contribution to its class, which unlearning subtracts again.
+        """
+        labels = self._check_labels(labels, hypervectors)
+        if not hasattr(self, "prototypes_"):
+            self._reset(hypervectors.shape[1])
+        weights = np.zeros(len(labels), dtype=np.float32)
+        for start in range(0, len(labels), self.batch_size):
+            batch = slice(start, start + self.batch_size)
+            block, block_labels = hypervectors[batch], labels[batch]
+            similarity = cosine_similarity(block, self.prototypes_)
+            own = similarity[np.arange(len(block_labels)), block_labels]
+            weights[batch] = self.learning_rate * (1.0 - own)
+            np.add.at(self.prototypes_, block_labels, weights[batch, None] * block)
+        return weights
+
+    def refine(self, hypervectors: FloatArray, labels: IntArray, epochs: int) -> int:
+        """Error-driven refinement epochs; returns the misclassifications of the last epoch."""
+        self._check_fitted()
+        labels = self._check_labels(labels, hypervectors)
+        rng = np.random.default_rng(self.seed)
+        errors = 0
+        for _ in range(epochs):
+            order = rng.permutation(len(labels))
+            errors = 0
+            for start in range(0, len(order), self.batch_size):
+                index = order[start : start + self.batch_size]
+                block, block_labels = hypervectors[index], labels[index]
+                similarity = cosine_similarity(block, self.prototypes_)
+                predicted = similarity.argmax(axis=1)
+                wrong = predicted != block_labels
+                if not wrong.any():
+                    continue
+                errors += int(wrong.sum())
+                rows = np.flatnonzero(wrong)
+                truth, guess = block_labels[rows], predicted[rows]
+                reinforce = self.learning_rate * (1.0 - similarity[rows, truth])
+                penalise = self.learning_rate * (1.0 - similarity[rows, guess])
+                np.add.at(self.prototypes_, truth, reinforce[:, None] * block[rows])
+                np.add.at(self.prototypes_, guess, -penalise[:, None] * block[rows])
+            if errors == 0:
+                break
+        return errors
+
+    def unlearn(self, hypervectors: FloatArray, labels: IntArray, weights: FloatArray) -> None:
+        """Subtract contributions recorded by :meth:`partial_fit`: ``(n, D)``, ``(n,)``, ``(n,)``."""
+        self._check_fitted()
+        labels = self._check_labels(labels, hypervectors)
+        np.add.at(self.prototypes_, labels, -weights[:, None] * hypervectors)
+
+    def scores(self, hypervectors: FloatArray) -> FloatArray:
+        """Cosine similarity to every class: ``(n, D)`` -> ``(n, n_classes)``."""
+        self._check_fitted()
+        return cosine_similarity(hypervectors, self.prototypes_)
+
+    def predict(self, hypervectors: FloatArray) -> IntArray:
+        """Most similar class per sample: ``(n, D)`` -> ``(n,)``."""
+        return self.scores(hypervectors).argmax(axis=1).astype(np.int64)
+
+    def _reset(self, dim: int) -> None:
+        self.classes_ = np.arange(self.n_classes, dtype=np.int64)
+        self.prototypes_ = np.zeros((self.n_classes, dim), dtype=np.float32)
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "prototypes_"):
+            raise NotFittedError("the associative memory is not trained; call fit() first")
+
+    def _check_labels(self, labels: IntArray, hypervectors: FloatArray) -> IntArray:
+        labels = np.asarray(labels, dtype=np.int64)
+        if labels.shape != (hypervectors.shape[0],):
+            raise ValueError(f"expected {hypervectors.shape[0]} labels, got shape {labels.shape}")
+        if labels.size and (labels.min() < 0 or labels.max() >= self.n_classes):
+            raise ValueError(f"labels must lie in 0..{self.n_classes - 1}")
+        return labels

@@ -1,0 +1,312 @@
+"""The ScanHD recommender: one shared hypervector, one associative memory per parameter.
+
+``(e_o, e_t)`` -> :class:`~scanhd.hd.encoding.BindingEncoder` -> ``h`` -> for each parameter of
+the sensor profile, the cosine similarity to its class hypervectors -> argmax, with the scores
+and the margin between the two best classes reported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from scanhd.errors import NotFittedError
+from scanhd.hd.encoding import Binding, BindingEncoder
+from scanhd.hd.memory import AssociativeMemory
+from scanhd.hd.ops import FloatArray
+from scanhd.profile import Level, SensorProfile
+
+IntArray = NDArray[np.int64]
+
+DEFAULT_REVIEW_PRECISION = 0.98
+"""Calibration target: predictions whose margin clears the threshold are right this often."""
+
+
+@dataclass(frozen=True)
+class ParameterChoice:
+    """The recommended level of one parameter, with every level's similarity."""
+
+    value: Level
+    scores: dict[str, float]
+    margin: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {"value": self.value, "scores": self.scores, "margin": self.margin}
+
+
+@dataclass(frozen=True)
+class Recommendation:
+    """A full configuration for one photo and instruction."""
+
+    parameters: dict[str, ParameterChoice]
+    review_recommended: bool
+
+    def to_json(self, model_version: str) -> dict[str, Any]:
+        """The recommendation JSON shared by the CLI and the HTTP service."""
+        return {
+            "model_version": model_version,
+            "parameters": {name: choice.to_json() for name, choice in self.parameters.items()},
+            "review_recommended": self.review_recommended,
+        }
+
+
+class ScanHDRecommender:
+    """Recommend every parameter of a sensor profile from photo and instruction embeddings.
+
+    Args:
+        profile: the sensor profile whose parameters are predicted.
+        dim: hypervector dimensionality ``D``.
+        binding: how photo and instruction are combined (see :mod:`scanhd.hd.encoding`).
+        learning_rate, epochs, batch_size: training hyperparameters of every memory.
+        seed: seed of the projections and of the refinement order.
+        modalities: ``both``, or ``image`` / ``text`` alone for the modality ablation.
+    """
+
+    def __init__(
+        self,
+        profile: SensorProfile,
+        dim: int = 10_000,
+        binding: Binding = "bundle",
+        learning_rate: float = 0.05,
+        epochs: int = 20,
+        batch_size: int = 16,
+        seed: int = 0,
+        modalities: Literal["both", "image", "text"] = "both",
+    ) -> None:
+        self.profile = profile
+        self.dim = dim
+        self.binding = binding
+        self.learning_rate = learning_rate
+        self.epochs = epochs
+        self.batch_size = batch_size
+        self.seed = seed
+        self.modalities = modalities
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """Everything :meth:`__init__` took but the profile, JSON-ready."""
+        return {
+            "dim": self.dim,
+            "binding": self.binding,
+            "learning_rate": self.learning_rate,
+            "epochs": self.epochs,
+            "batch_size": self.batch_size,
+            "seed": self.seed,
+            "modalities": self.modalities,
+        }
+
+    def fit(
+        self, image_embeddings: FloatArray, text_embeddings: FloatArray, targets: IntArray
+    ) -> ScanHDRecommender:
+        """Reset and train. ``(n, d_o)``, ``(n, d_t)``, ``(n, P)`` level indices -> self."""
+        self._initialise(image_embeddings, text_embeddings)
+        hypervectors = self._learn(image_embeddings, text_embeddings, targets)[0]
+        for k, memory in enumerate(self.memories_):
+            memory.refine(hypervectors, np.asarray(targets)[:, k], self.epochs)
+        self._stack()
+        return self
+
+    def partial_fit(
+        self, image_embeddings: FloatArray, text_embeddings: FloatArray, targets: IntArray
+    ) -> FloatArray:
+        """Single adaptive pass over new samples, keeping what was learned before.
+
+        On an unfitted model the standardisation is learned from these samples first.
+        Returns the recorded update weights ``(n, P)`` (see :meth:`AssociativeMemory.partial_fit`).
+        """
+        if not hasattr(self, "memories_"):
+            self._initialise(image_embeddings, text_embeddings)
+        return self._learn(image_embeddings, text_embeddings, targets)[1]
+
+    def _initialise(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> None:
+        self.encoder_ = BindingEncoder(self.dim, self.binding, self.seed, self.modalities)
+        self.encoder_.fit(image_embeddings, text_embeddings)
+        self.memories_ = [
+            AssociativeMemory(
+                len(spec.levels), self.learning_rate, self.epochs, self.batch_size, self.seed + k
+            )
+            for k, spec in enumerate(self.profile.parameters)
+        ]
+        self.review_thresholds_ = np.zeros(len(self.memories_), dtype=np.float32)
+
+    def _learn(
+        self, image_embeddings: FloatArray, text_embeddings: FloatArray, targets: IntArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """The single adaptive pass shared by fit and partial_fit: -> (hypervectors, weights)."""
+        hypervectors = self.encoder_.transform(image_embeddings, text_embeddings)
+        targets = self._check_targets(targets, hypervectors)
+        weights = np.stack(
+            [m.partial_fit(hypervectors, targets[:, k]) for k, m in enumerate(self.memories_)], 1
+        )
+        self._stack()
+        return hypervectors, weights
+
+    def unlearn(
+        self,
+        image_embeddings: FloatArray,
+        text_embeddings: FloatArray,
+        targets: IntArray,
+        weights: FloatArray,
+    ) -> None:
+        """Subtract samples learned by :meth:`partial_fit` with the weights it returned."""
+        self._check_fitted()
+        hypervectors = self.encoder_.transform(image_embeddings, text_embeddings)
+        targets = self._check_targets(targets, hypervectors)
+        for k, memory in enumerate(self.memories_):
+            memory.unlearn(hypervectors, targets[:, k], weights[:, k])
+        self._stack()
+
+    def encode(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> FloatArray:
+        """Hypervectors of ``n`` pairs: -> ``(n, D)``."""
+        self._check_fitted()
+        return self.encoder_.transform(image_embeddings, text_embeddings)
+
+    def scores_from_hypervectors(self, hypervectors: FloatArray) -> list[FloatArray]:
+        """Per parameter, the cosine similarity to each level: ``(n, D)`` -> P x ``(n, k_p)``.
+
+        Bipolar queries all have norm ``sqrt(D)``, so one matrix product against the stacked,
+        pre-normalised class hypervectors of all memories gives every score at once.
+        """
+        self._check_fitted()
+        stacked = (hypervectors @ self._stacked.T) / np.float32(np.sqrt(hypervectors.shape[1]))
+        return [stacked[:, part] for part in self._parts]
+
+    def scores(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> list[FloatArray]:
+        """Per parameter, ``(n, k_p)`` cosine similarities."""
+        return self.scores_from_hypervectors(self.encode(image_embeddings, text_embeddings))
+
+    def predict(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> IntArray:
+        """Level indices ``(n, P)``."""
+        return predictions_of(self.scores(image_embeddings, text_embeddings))
+
+    def calibrate(
+        self,
+        image_embeddings: FloatArray,
+        text_embeddings: FloatArray,
+        targets: IntArray,
+        precision: float = DEFAULT_REVIEW_PRECISION,
+    ) -> FloatArray:
+        """Set the review margin per parameter from held-out data and return them ``(P,)``.
+
+        For each parameter, the threshold is the smallest margin above which the held-out
+        predictions are right at least ``precision`` of the time; an answer below it on any
+        parameter is flagged for review.
+        """
+        scores = self.scores(image_embeddings, text_embeddings)
+        targets = np.asarray(targets, dtype=np.int64)
+        thresholds = [
+            margin_threshold(margins_of(block), block.argmax(1) == targets[:, k], precision)
+            for k, block in enumerate(scores)
+        ]
+        self.review_thresholds_ = np.asarray(thresholds, dtype=np.float32)
+        return self.review_thresholds_
+
+    def recommend_from_scores(self, scores: list[FloatArray]) -> list[Recommendation]:
+        """Turn per-parameter score blocks into :class:`Recommendation` objects."""
+        results = []
+        margins = [margins_of(block) for block in scores]
+        for row in range(scores[0].shape[0]):
+            choices = {}
+            review = False
+            for k, spec in enumerate(self.profile.parameters):
+                values = scores[k][row]
+                margin = float(margins[k][row])
+                review = review or margin < float(self.review_thresholds_[k])
+                choices[spec.name] = ParameterChoice(
+                    value=spec.levels[int(values.argmax())],
+                    scores={key: round(float(v), 6) for key, v in zip(spec.keys, values, strict=True)},
+                    margin=round(margin, 6),
+                )
+            results.append(Recommendation(choices, review))
+        return results
+
+    def recommend(
+        self, image_embeddings: FloatArray, text_embeddings: FloatArray
+    ) -> list[Recommendation]:
+        """Recommendations for ``n`` photo-instruction pairs."""
+        return self.recommend_from_scores(self.scores(image_embeddings, text_embeddings))
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Every learned array, for the artifact."""
+        self._check_fitted()
+        arrays = {f"encoder.{name}": value for name, value in self.encoder_.state().items()}
+        for spec, memory in zip(self.profile.parameters, self.memories_, strict=True):
+            arrays[f"memory.{spec.name}"] = memory.prototypes_
+        arrays["review_thresholds"] = self.review_thresholds_
+        return arrays
+
+    def load_state(self, arrays: dict[str, np.ndarray]) -> ScanHDRecommender:
+        """Restore the arrays returned by :meth:`state`."""
+        self.encoder_ = BindingEncoder(self.dim, self.binding, self.seed, self.modalities)
+        self.encoder_.load_state(
+            {key.removeprefix("encoder."): v for key, v in arrays.items() if key.startswith("encoder.")}
+        )
+        self.memories_ = []
+        for k, spec in enumerate(self.profile.parameters):
+            memory = AssociativeMemory(
+                len(spec.levels), self.learning_rate, self.epochs, self.batch_size, self.seed + k
+            )
+            prototypes = arrays[f"memory.{spec.name}"].astype(np.float32)
+            if prototypes.shape != (len(spec.levels), self.dim):
+                raise ValueError(f"memory.{spec.name} has shape {prototypes.shape}")
+            memory.classes_ = np.arange(len(spec.levels), dtype=np.int64)
+            memory.prototypes_ = prototypes
+            self.memories_.append(memory)
+        self.review_thresholds_ = arrays["review_thresholds"].astype(np.float32)
+        self._stack()
+        return self
+
+    def _stack(self) -> None:
+        blocks, parts, start = [], [], 0
+        for memory in self.memories_:
+            norms = np.linalg.norm(memory.prototypes_, axis=1, keepdims=True)
+            blocks.append(memory.prototypes_ / np.maximum(norms, np.float32(1e-12)))
+            parts.append(slice(start, start + memory.n_classes))
+            start += memory.n_classes
+        self._stacked = np.ascontiguousarray(np.concatenate(blocks), dtype=np.float32)
+        self._parts = parts
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "memories_"):
+            raise NotFittedError("the recommender is not trained; call fit() or load a model")
+
+    def _check_targets(self, targets: IntArray, hypervectors: FloatArray) -> IntArray:
+        targets = np.asarray(targets, dtype=np.int64)
+        expected = (hypervectors.shape[0], len(self.profile.parameters))
+        if targets.shape != expected:
+            raise ValueError(f"targets must have shape {expected}, got {targets.shape}")
+        return targets
+
+
+def predictions_of(scores: list[FloatArray]) -> IntArray:
+    """Argmax level per parameter: P x ``(n, k_p)`` -> ``(n, P)``."""
+    return np.stack([block.argmax(axis=1) for block in scores], axis=1).astype(np.int64)
+
+
+def margins_of(block: FloatArray) -> FloatArray:
+    """Best minus second-best score per row: ``(n, k)`` -> ``(n,)``."""
+    ordered = np.sort(block, axis=1)
+    return (ordered[:, -1] - ordered[:, -2]).astype(np.float32)
+
+
+def margin_threshold(margins: FloatArray, correct: NDArray[np.bool_], precision: float) -> float:
+    """Smallest margin ``t`` such that predictions with margin ``>= t`` are right ``>= precision``.
+
+    Returns 0 when every prediction is right often enough, and a margin above all observed ones
+    when no threshold reaches the precision (then every answer is flagged).
+    """
+    if margins.size == 0:
+        return 0.0
+    order = np.argsort(margins)[::-1]
+    sorted_margins, sorted_correct = margins[order], correct[order].astype(np.float64)
+    running = np.cumsum(sorted_correct) / np.arange(1, len(order) + 1)
+    # Scan from the most confident down; the last point still at the target precision is t.
+    meets = np.flatnonzero(running >= precision)
+    if meets.size == 0:
+        return float(sorted_margins[0]) + 1e-6
+    cut = meets[-1]
+    if cut == len(order) - 1:
+        return 0.0
+    return float(sorted_margins[cut])
