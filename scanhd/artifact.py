@@ -139,12 +139,8 @@ def load(
     except (zipfile.BadZipFile, KeyError, ValueError, OSError, EOFError) as exc:
         raise ArtifactError(f"{name}: not a readable model artifact ({exc})") from exc
     _check_manifest(name, manifest, arrays)
-    if encoder_fingerprint is not None and manifest["encoder"]["fingerprint"] != encoder_fingerprint:
-        raise EncoderMismatchError(
-            f"{name}: model {manifest['version']} was trained with encoder "
-            f"{manifest['encoder']['name']} ({manifest['encoder']['fingerprint'][:16]}...), "
-            f"not with the configured one ({encoder_fingerprint[:16]}...)"
-        )
+    if encoder_fingerprint is not None:
+        ensure_encoder(manifest, encoder_fingerprint, name)
     if profile is None:
         profile = load_profile(manifest["profile"]["name"])
     if profile.fingerprint() != manifest["profile"]:
@@ -159,6 +155,16 @@ def load(
     except (KeyError, ValueError) as exc:
         raise ArtifactError(f"{name}: arrays do not fit the manifest ({exc})") from exc
     return ModelArtifact(recommender, manifest)
+
+
+def ensure_encoder(manifest: dict[str, Any], encoder_fingerprint: str, name: str) -> None:
+    """Refuse a model made by an encoder other than the one with ``encoder_fingerprint``."""
+    if manifest["encoder"]["fingerprint"] != encoder_fingerprint:
+        raise EncoderMismatchError(
+            f"{name}: model {manifest['version']} was trained with encoder "
+            f"{manifest['encoder']['name']} ({manifest['encoder']['fingerprint'][:16]}...), "
+            f"not with the configured one ({encoder_fingerprint[:16]}...)"
+        )
 
 
 def _check_manifest(name: str, manifest: Any, arrays: dict[str, np.ndarray]) -> None:

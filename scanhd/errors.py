@@ -62,7 +62,7 @@ class DatasetError(ScanHDError):
     def __init__(
         self, source: str, message: str, line: int | None = None, field: str | None = None
     ) -> None:
-        where = source if line is None else f"{source}:{line}"
+        where = source if line is None else f"{source}, line {line}"
         what = message if field is None else f"field '{field}': {message}"
         super().__init__(f"{where}: {what}")
         self.source = source

@@ -1,0 +1,241 @@
+"""The ``scanhd`` command line: generate the default world, train, recommend.
+
+Domain errors become one line on stderr and exit status 1; usage errors exit with status 2.
+Outputs are written to a temporary path and renamed, so a failed run leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from PIL import Image
+
+from flywheel.synth.world import generate_world
+from scanhd import artifact
+from scanhd.dataset import read_dataset
+from scanhd.encoders import build_encoder
+from scanhd.encoders.base import Encoder
+from scanhd.encoders.cache import EmbeddingCache
+from scanhd.errors import DatasetError, ScanHDError
+from scanhd.hd.encoding import BINDINGS
+from scanhd.images import read_image
+from scanhd.profile import DEFAULT_PROFILE, load_profile
+from scanhd.training import TrainingConfig, train
+from scanhd.validation import check_instruction
+
+DEFAULT_DATA_DIR = "var"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``scanhd`` console script."""
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
+    parser = _parser()
+    arguments = parser.parse_args(argv)
+    try:
+        arguments.handler(arguments)
+    except ScanHDError as error:
+        print(f"scanhd: error: {error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="scanhd", description="Scanner parameters from a pre-scan photo and an instruction."
+    )
+    commands = parser.add_subparsers(required=True, metavar="COMMAND")
+
+    synth = commands.add_parser("synth", help="generate the default world as a data directory")
+    synth.add_argument("--out", required=True, type=Path, help="directory to create")
+    synth.add_argument("--seed", type=int, default=0)
+    synth.add_argument("--small", action="store_true", help="the small world, for tests")
+    synth.add_argument("--overwrite", action="store_true", help="replace an existing directory")
+    synth.set_defaults(handler=_synth)
+
+    training = commands.add_parser("train", help="train a model on a data directory")
+    training.add_argument("--data", type=Path, help="data directory (default: the default world)")
+    training.add_argument("--out", required=True, type=Path, help="model file to write")
+    _add_encoder_options(training)
+    training.add_argument("--profile", default=DEFAULT_PROFILE, help="profile name or JSON file")
+    defaults = TrainingConfig()
+    training.add_argument("--dim", type=int, default=defaults.dim, help="hypervector dimension")
+    training.add_argument("--binding", choices=BINDINGS, default=defaults.binding)
+    training.add_argument("--epochs", type=int, default=defaults.epochs)
+    training.add_argument("--learning-rate", type=float, default=defaults.learning_rate)
+    training.add_argument("--seed", type=int, default=defaults.seed)
+    training.add_argument("--quiet", action="store_true", help="no progress bars")
+    training.set_defaults(handler=_train)
+
+    recommend = commands.add_parser("recommend", help="recommend parameters with a model")
+    recommend.add_argument("--model", required=True, type=Path)
+    target = recommend.add_mutually_exclusive_group(required=True)
+    target.add_argument("--image", type=Path, help="the pre-scan photo")
+    target.add_argument(
+        "--batch", type=Path, help='JSON lines {"image": PATH, "instruction": TEXT}'
+    )
+    recommend.add_argument("--instruction", help="the inspection instruction (with --image)")
+    recommend.add_argument("--output", type=Path, help="write the JSON lines here (with --batch)")
+    _add_encoder_options(recommend, with_name=False)
+    recommend.set_defaults(handler=_recommend)
+    return parser
+
+
+def _add_encoder_options(parser: argparse.ArgumentParser, *, with_name: bool = True) -> None:
+    if with_name:
+        parser.add_argument("--encoder", choices=("lite", "clip"), default="lite")
+    parser.add_argument("--clip-model", help="open_clip model name (clip encoder)")
+    parser.add_argument("--clip-checkpoint", type=Path, help="local open_clip checkpoint file")
+    parser.add_argument(
+        "--data-dir",
+        type=Path,
+        default=Path(os.environ.get("SCANHD_DATA_DIR", DEFAULT_DATA_DIR)),
+        help="where the embedding cache and the default world live (env SCANHD_DATA_DIR)",
+    )
+
+
+def _synth(arguments: argparse.Namespace) -> None:
+    generate_world(
+        arguments.out,
+        seed=arguments.seed,
+        size="small" if arguments.small else "default",
+        overwrite=arguments.overwrite,
+    )
+    print(f"wrote {arguments.out / 'manifest.jsonl'}")
+
+
+def _train(arguments: argparse.Namespace) -> None:
+    profile = load_profile(arguments.profile)
+    data = arguments.data or default_world(arguments.data_dir)
+    dataset = read_dataset(data, profile)
+    encoder = build_encoder(
+        arguments.encoder, clip_model=arguments.clip_model, clip_checkpoint=arguments.clip_checkpoint
+    )
+    config = TrainingConfig(
+        dim=arguments.dim,
+        binding=arguments.binding,
+        learning_rate=arguments.learning_rate,
+        epochs=arguments.epochs,
+        seed=arguments.seed,
+    )
+    cache = EmbeddingCache(arguments.data_dir / "embeddings", encoder)
+    result = train(dataset, profile, encoder, cache, config, progress=not arguments.quiet)
+    manifest = artifact.build_manifest(
+        result.recommender,
+        encoder_name=encoder.name,
+        encoder_fingerprint=encoder.fingerprint(),
+        image_dim=encoder.image_dim,
+        text_dim=encoder.text_dim,
+        data_hash=dataset.content_hash,
+        samples=len(dataset),
+        metrics=result.metrics,
+    )
+    artifact.save(arguments.out, result.recommender, manifest)
+    average = result.metrics["validation"]["average"]["exact"]
+    print(
+        f"model {manifest['version']} -> {arguments.out} "
+        f"({len(dataset)} samples; validation average Exact {average:.1f}%)"
+    )
+
+
+def default_world(data_dir: Path) -> Path:
+    """The default world under ``data_dir``, generated on first use."""
+    world = data_dir / "world" / "default"
+    if not (world / "manifest.jsonl").is_file():
+        print(f"generating the default world in {world}", file=sys.stderr)
+        generate_world(world, seed=0, size="default", overwrite=world.exists())
+    return world
+
+
+def _recommend(arguments: argparse.Namespace) -> None:
+    if arguments.image is not None and arguments.instruction is None:
+        raise DatasetError("--image", "needs --instruction")
+    if arguments.batch is not None and arguments.instruction is not None:
+        raise DatasetError("--instruction", "goes with --image, not with --batch")
+    loaded = artifact.load(arguments.model)
+    encoder = _encoder_for(loaded, arguments)
+    artifact.ensure_encoder(loaded.manifest, encoder.fingerprint(), str(arguments.model))
+    if arguments.batch is not None:
+        requests = _read_batch(arguments.batch)
+    else:
+        requests = [(read_image(arguments.image), check_instruction(arguments.instruction))]
+    recommendations = loaded.recommender.recommend(
+        encoder.encode_images([image for image, _ in requests]),
+        encoder.encode_texts([text for _, text in requests]),
+    )
+    lines = [json.dumps(r.to_json(loaded.version)) for r in recommendations]
+    if arguments.batch is None:
+        print(json.dumps(recommendations[0].to_json(loaded.version), indent=2))
+    elif arguments.output is not None:
+        _write_atomically(arguments.output, "".join(line + "\n" for line in lines))
+    else:
+        sys.stdout.write("".join(line + "\n" for line in lines))
+
+
+def _encoder_for(loaded: artifact.ModelArtifact, arguments: argparse.Namespace) -> Encoder:
+    name = loaded.manifest["encoder"]["name"]
+    return build_encoder(
+        name, clip_model=arguments.clip_model, clip_checkpoint=arguments.clip_checkpoint
+    )
+
+
+def _read_batch(path: Path) -> list[tuple[Image.Image, str]]:
+    """Read and check every request line before any is answered; image paths are as given."""
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise DatasetError(source, f"cannot be read ({exc.strerror})") from exc
+    requests = []
+    for number, line in enumerate(text.splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            record: Any = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise DatasetError(source, f"not valid JSON ({exc.msg})", number) from exc
+        if not isinstance(record, dict):
+            raise DatasetError(source, "a line must be a JSON object", number)
+        for field in ("image", "instruction"):
+            if field not in record:
+                raise DatasetError(source, "missing", number, field)
+        unknown = sorted(set(record) - {"image", "instruction"})
+        if unknown:
+            raise DatasetError(source, "not a field of a request", number, unknown[0])
+        if not isinstance(record["image"], str) or not record["image"]:
+            raise DatasetError(source, "must be a file path", number, "image")
+        try:
+            instruction = check_instruction(record["instruction"])
+        except ScanHDError as exc:
+            raise DatasetError(source, str(exc), number, "instruction") from exc
+        try:
+            image = read_image(record["image"])
+        except ScanHDError as exc:
+            raise DatasetError(source, str(exc), number, "image") from exc
+        requests.append((image, instruction))
+    if not requests:
+        raise DatasetError(source, "has no requests")
+    return requests
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8") as stream:
+            stream.write(text)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,102 @@
+"""Training a recommender on a dataset: embed, split, fit, calibrate, refit, describe.
+
+A share of the keys is held out to calibrate the review margins and to measure validation
+metrics; the model that is saved is then refitted on every sample with the same
+hyperparameters, keeping the calibrated margins.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from scanhd.dataset import Dataset
+from scanhd.encoders.base import Encoder, FloatArray
+from scanhd.encoders.cache import EmbeddingCache
+from scanhd.hd.encoding import Binding
+from scanhd.metrics import parameter_metrics
+from scanhd.profile import SensorProfile
+from scanhd.recommender import DEFAULT_REVIEW_PRECISION, ScanHDRecommender
+from scanhd.splits import key_split
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """Hyperparameters of a training run."""
+
+    dim: int = 10_000
+    binding: Binding = "bundle"
+    learning_rate: float = 0.05
+    epochs: int = 20
+    batch_size: int = 16
+    seed: int = 0
+    validation_share: float = 0.1
+    review_precision: float = DEFAULT_REVIEW_PRECISION
+
+    def recommender(self, profile: SensorProfile) -> ScanHDRecommender:
+        """An untrained recommender with these hyperparameters."""
+        return ScanHDRecommender(
+            profile,
+            dim=self.dim,
+            binding=self.binding,
+            learning_rate=self.learning_rate,
+            epochs=self.epochs,
+            batch_size=self.batch_size,
+            seed=self.seed,
+        )
+
+
+@dataclass(frozen=True)
+class TrainingResult:
+    recommender: ScanHDRecommender
+    metrics: dict[str, Any]
+    """Validation metrics, review thresholds and the configuration, for the manifest."""
+
+
+def embed_dataset(
+    dataset: Dataset, cache: EmbeddingCache, *, progress: bool = True
+) -> tuple[FloatArray, FloatArray]:
+    """Image and text embeddings of every sample: ``(n, d_o)``, ``(n, d_t)``."""
+    images = cache.embed_images([sample.image for sample in dataset], progress=progress)
+    texts = cache.embed_texts([sample.instruction for sample in dataset], progress=progress)
+    return images, texts
+
+
+def train(
+    dataset: Dataset,
+    profile: SensorProfile,
+    encoder: Encoder,
+    cache: EmbeddingCache,
+    config: TrainingConfig,
+    *,
+    progress: bool = True,
+) -> TrainingResult:
+    """Train on ``dataset`` and return the recommender with its validation report."""
+    images, texts = embed_dataset(dataset, cache, progress=progress)
+    train_rows, validation_rows = key_split(
+        dataset.column("key"), config.validation_share, config.seed
+    )
+    probe = config.recommender(profile).fit(
+        images[train_rows], texts[train_rows], dataset.targets[train_rows]
+    )
+    thresholds = probe.calibrate(
+        images[validation_rows],
+        texts[validation_rows],
+        dataset.targets[validation_rows],
+        config.review_precision,
+    )
+    validation = parameter_metrics(
+        profile,
+        dataset.targets[validation_rows],
+        probe.predict(images[validation_rows], texts[validation_rows]),
+    )
+    final = config.recommender(profile).fit(images, texts, dataset.targets)
+    final.review_thresholds_ = thresholds
+    metrics = {
+        "validation": validation,
+        "validation_samples": int(len(validation_rows)),
+        "review_thresholds": dict(zip(profile.names, map(float, thresholds), strict=True)),
+        "config": asdict(config),
+        "encoder": encoder.name,
+    }
+    return TrainingResult(final, metrics)

@@ -1,0 +1,105 @@
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scanhd import artifact
+from scanhd.errors import ArtifactError, EncoderMismatchError
+from scanhd.profile import SensorProfile, parse_profile
+from scanhd.recommender import ScanHDRecommender
+
+from .conftest import Embeddings
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory: pytest.TempPathFactory, profile: SensorProfile,
+          train_set: Embeddings) -> tuple[Path, ScanHDRecommender]:
+    model = ScanHDRecommender(profile, dim=1024, binding="both", seed=11, epochs=3).fit(
+        train_set.images, train_set.texts, train_set.targets
+    )
+    manifest = artifact.build_manifest(
+        model, encoder_name="lite", encoder_fingerprint="enc-a", image_dim=40, text_dim=64,
+        data_hash="d" * 64, samples=len(train_set.targets), metrics={"validation": {"x": 1}},
+    )
+    path = tmp_path_factory.mktemp("models") / "model.scanhd"
+    artifact.save(path, model, manifest)
+    return path, model
+
+
+def test_round_trip_predicts_identically(saved: tuple[Path, ScanHDRecommender],
+                                         test_set: Embeddings) -> None:
+    path, model = saved
+    loaded = artifact.load(path, encoder_fingerprint="enc-a")
+    assert loaded.recommender.hyperparameters() == model.hyperparameters()
+    assert np.array_equal(
+        loaded.recommender.predict(test_set.images, test_set.texts),
+        model.predict(test_set.images, test_set.texts),
+    )
+    manifest = loaded.manifest
+    assert manifest["profile"]["name"] == "keyence-ljx8200"
+    assert manifest["dimensions"] == {"image": 40, "text": 64, "hypervector": 1024}
+    assert manifest["hyperparameters"]["seed"] == 11
+    assert manifest["hyperparameters"]["binding"] == "both"
+    assert manifest["training"]["data_hash"] == "d" * 64
+    assert loaded.version == manifest["version"]
+
+
+def test_artifact_is_a_plain_zip_of_json_and_npy(saved: tuple[Path, ScanHDRecommender]) -> None:
+    with zipfile.ZipFile(saved[0]) as archive:
+        names = set(archive.namelist())
+    assert "manifest.json" in names
+    assert "memory.exposure_time.npy" in names
+    assert all(name == "manifest.json" or name.endswith(".npy") for name in names)
+    # Loadable without pickle as an npz.
+    with np.load(saved[0], allow_pickle=False) as arrays:
+        assert arrays["memory.exposure_time"].shape == (3, 1024)
+
+
+def test_another_encoder_is_refused(saved: tuple[Path, ScanHDRecommender]) -> None:
+    with pytest.raises(EncoderMismatchError, match="trained with encoder lite"):
+        artifact.load(saved[0], encoder_fingerprint="enc-b")
+
+
+def test_corrupt_and_truncated_files_are_refused(saved: tuple[Path, ScanHDRecommender],
+                                                 tmp_path: Path) -> None:
+    data = saved[0].read_bytes()
+    with pytest.raises(ArtifactError, match="not a readable model artifact"):
+        artifact.load(data[: len(data) // 2])
+    flipped = bytearray(data)
+    # Flip a byte inside the stored (uncompressed) prototype data, far from any header.
+    offset = data.index(b"memory.light_intensity.npy") + 400
+    flipped[offset] ^= 0xFF
+    with pytest.raises(ArtifactError):
+        artifact.load(bytes(flipped))
+    with pytest.raises(ArtifactError, match="cannot be read"):
+        artifact.load(tmp_path / "absent.scanhd")
+
+
+def test_other_profile_levels_are_refused(saved: tuple[Path, ScanHDRecommender]) -> None:
+    other = parse_profile(
+        '{"name": "keyence-ljx8200", "parameters": ['
+        '{"name": "sampling_frequency", "levels": [100, 200, 1000]},'
+        '{"name": "measurement_range_x", "levels": ["full", "half", "quarter"]},'
+        '{"name": "exposure_time", "levels": [60, 120, 240]},'
+        '{"name": "cmos_dynamic_range", "levels": [1, 5, 9]},'
+        '{"name": "light_intensity", "levels": ["low", "normal", "high"]}]}',
+        "other.json",
+    )
+    with pytest.raises(ArtifactError, match="other levels"):
+        artifact.load(saved[0], profile=other)
+
+
+def test_save_is_atomic(saved: tuple[Path, ScanHDRecommender], tmp_path: Path,
+                        monkeypatch: pytest.MonkeyPatch) -> None:
+    path, model = saved
+    manifest = artifact.load(path).manifest
+    target = tmp_path / "out.scanhd"
+
+    def fail(*args: object) -> None:
+        raise OSError("disk full")
+
+    monkeypatch.setattr("os.fsync", fail)
+    with pytest.raises(OSError, match="disk full"):
+        artifact.save(target, model, manifest)
+    assert list(tmp_path.iterdir()) == []
