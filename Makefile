@@ -25,3 +25,9 @@ lint: install
 
 clean:
 	rm -rf $(VENV) var
+
+train: install
+	$(SCANHD) train --out models/default.scanhd
+
+bench: install
+	$(PY) -m benchmarks.core

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -187,7 +188,8 @@ def _parse_line(
     extra_slots = sorted(set(slots) - set(SLOT_FIELDS))
     if extra_slots:
         raise DatasetError(source, "not an intent slot", number, f"slots.{extra_slots[0]}")
-    image = (root / record["image"]).resolve()
+    # Normalised but not resolved, so that a symlinked image folder stays usable.
+    image = Path(os.path.normpath(root / record["image"]))
     if not image.is_relative_to(root):
         raise DatasetError(source, "must stay inside the data directory", number, "image")
     if not image.is_file():

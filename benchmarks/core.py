@@ -1,0 +1,124 @@
+"""Benchmark of the ML core on this machine: hypervector inference, encoders, training.
+
+Run with ``make bench``. Prints each figure beside its target, measured in this one run:
+
+- hypervector inference (projection plus the five memories, D = 10,000): single-query
+  latency (target <= 1 ms) and batched throughput (target >= 5,000 queries/s);
+- lite encoder cost per photo and per instruction, beside the hypervector cost;
+- embedding the default world with the lite encoder (target <= 5 min, cached on disk by
+  content) and training on it from cached embeddings (target <= 60 s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from app.cli import default_world
+from scanhd.dataset import Dataset, read_dataset
+from scanhd.encoders.cache import EmbeddingCache
+from scanhd.encoders.lite import LiteEncoder
+from scanhd.images import read_image
+from scanhd.profile import load_profile
+from scanhd.recommender import ScanHDRecommender
+from scanhd.training import TrainingConfig, embed_dataset, train
+
+
+def _row(name: str, value: float, unit: str, target: str) -> None:
+    print(f"  {name:<48} {value:>12.3f} {unit:<10} {target}")
+
+
+def bench_inference(image_dim: int, text_dim: int, dim: int) -> float:
+    """Returns the single-query latency in ms."""
+    profile = load_profile()
+    rng = np.random.default_rng(0)
+    images = rng.normal(size=(2048, image_dim)).astype(np.float32)
+    texts = rng.normal(size=(2048, text_dim)).astype(np.float32)
+    targets = rng.integers(0, 3, size=(2048, 5))
+    recommender = ScanHDRecommender(profile, dim=dim, epochs=0)
+    recommender.partial_fit(images, texts, targets)
+    for _ in range(50):
+        recommender.scores(images[:1], texts[:1])
+    samples = []
+    for i in range(2000):
+        start = time.perf_counter()
+        recommender.scores(images[i % 2048 : i % 2048 + 1], texts[i % 2048 : i % 2048 + 1])
+        samples.append(time.perf_counter() - start)
+    single_ms = 1e3 * statistics.median(samples)
+    p99_ms = 1e3 * float(np.percentile(samples, 99))
+    start = time.perf_counter()
+    rounds = 5
+    for _ in range(rounds):
+        for begin in range(0, 2048, 512):
+            recommender.scores(images[begin : begin + 512], texts[begin : begin + 512])
+    throughput = rounds * 2048 / (time.perf_counter() - start)
+    print(f"hypervector inference (D={dim}, d_o={image_dim}, d_t={text_dim}, 5 memories)")
+    _row("single query, median", single_ms, "ms", "target <= 1 ms")
+    _row("single query, p99", p99_ms, "ms", "")
+    _row("batched (512 per call)", throughput, "queries/s", "target >= 5000 queries/s")
+    return single_ms
+
+
+def bench_encoders(encoder: LiteEncoder, photo: Path, hypervector_ms: float) -> None:
+    image = read_image(photo)
+    texts = [f"check the solder joints up close, item {i}" for i in range(64)]
+    encoder.encode_images([image])
+    encoder.encode_texts(texts[:1])
+    start = time.perf_counter()
+    for _ in range(50):
+        encoder.encode_images([image])
+    photo_ms = 1e3 * (time.perf_counter() - start) / 50
+    start = time.perf_counter()
+    for text in texts:
+        encoder.encode_texts([text])
+    text_ms = 1e3 * (time.perf_counter() - start) / len(texts)
+    start = time.perf_counter()
+    encoder.encode_texts(texts)
+    batched_text_ms = 1e3 * (time.perf_counter() - start) / len(texts)
+    print("encoders (lite) beside the hypervector step")
+    _row("photo descriptor, per 640x480 photo", photo_ms, "ms", "")
+    _row("MiniLM, per instruction (one at a time)", text_ms, "ms", "")
+    _row("MiniLM, per instruction (batch of 64)", batched_text_ms, "ms", "")
+    _row("hypervector inference, per query", hypervector_ms, "ms", "")
+    total = photo_ms + text_ms + hypervector_ms
+    _row("share of the hypervector step in one answer", 100 * hypervector_ms / total, "%", "")
+
+
+def bench_world(dataset: Dataset, data_dir: Path, encoder: LiteEncoder) -> None:
+    profile = load_profile()
+    cache = EmbeddingCache(data_dir / "embeddings", encoder)
+    start = time.perf_counter()
+    embed_dataset(dataset, cache, progress=True)
+    embed_s = time.perf_counter() - start
+    start = time.perf_counter()
+    embed_dataset(dataset, cache, progress=False)
+    cached_s = time.perf_counter() - start
+    start = time.perf_counter()
+    result = train(dataset, profile, encoder, cache, TrainingConfig(), progress=False)
+    train_s = time.perf_counter() - start
+    print(f"default world ({len(dataset)} samples)")
+    _row("embedding with the lite encoder (this run)", embed_s, "s",
+         "target <= 300 s (0 if already cached)")
+    _row("reading cached embeddings", cached_s, "s", "")
+    _row("training from cached embeddings", train_s, "s", "target <= 60 s")
+    _row("validation average Exact", result.metrics["validation"]["average"]["exact"], "%", "")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--data-dir", type=Path, default=Path("var"))
+    parser.add_argument("--dim", type=int, default=10_000)
+    arguments = parser.parse_args()
+    encoder = LiteEncoder()
+    single_ms = bench_inference(encoder.image_dim, encoder.text_dim, arguments.dim)
+    dataset = read_dataset(default_world(arguments.data_dir), load_profile())
+    bench_encoders(encoder, dataset.samples[0].image, single_ms)
+    bench_world(dataset, arguments.data_dir, encoder)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,114 @@
+import json
+from pathlib import Path
+
+import pytest
+
+from app.cli import main
+from scanhd import artifact
+from scanhd.profile import load_profile
+
+
+def _manifest(world: Path) -> list[dict[str, object]]:
+    return [json.loads(line) for line in (world / "manifest.jsonl").read_text().splitlines()]
+
+
+def test_train_writes_a_described_model(small_model: Path, small_world: Path) -> None:
+    loaded = artifact.load(small_model)
+    manifest = loaded.manifest
+    assert manifest["encoder"]["name"] == "lite"
+    assert manifest["training"]["samples"] == len(_manifest(small_world))
+    assert manifest["dimensions"]["hypervector"] == 4096
+    thresholds = manifest["metrics"]["review_thresholds"]
+    assert set(thresholds) == set(load_profile().names)
+    assert manifest["metrics"]["validation"]["average"]["exact"] > 40.0
+
+
+def test_recommend_prints_the_recommendation_json(
+    small_model: Path, small_world: Path, data_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    line = _manifest(small_world)[0]
+    status = main([
+        "recommend", "--model", str(small_model), "--image", str(small_world / str(line["image"])),
+        "--instruction", str(line["instruction"]),
+    ])
+    assert status == 0
+    document = json.loads(capsys.readouterr().out)
+    assert document["model_version"] == artifact.load(small_model).version
+    assert set(document) == {"model_version", "parameters", "review_recommended"}
+    profile = load_profile()
+    for name in profile.names:
+        choice = document["parameters"][name]
+        assert choice["value"] in profile.spec(name).levels
+        assert list(choice["scores"]) == list(profile.spec(name).keys)
+        assert choice["margin"] >= 0
+
+
+def test_batch_answers_every_request_in_order(
+    small_model: Path, small_world: Path, tmp_path: Path
+) -> None:
+    lines = _manifest(small_world)[:6]
+    requests = tmp_path / "requests.jsonl"
+    requests.write_text("".join(
+        json.dumps({"image": str(small_world / str(r["image"])), "instruction": r["instruction"]})
+        + "\n" for r in lines
+    ))
+    out = tmp_path / "answers.jsonl"
+    assert main(["recommend", "--model", str(small_model), "--batch", str(requests),
+                 "--output", str(out)]) == 0
+    answers = [json.loads(line) for line in out.read_text().splitlines()]
+    assert len(answers) == 6
+    # Each answer matches a single-request answer for the same input.
+    single = tmp_path / "one.jsonl"
+    single.write_text(requests.read_text().splitlines()[3] + "\n")
+    one_out = tmp_path / "one_out.jsonl"
+    assert main(["recommend", "--model", str(small_model), "--batch", str(single),
+                 "--output", str(one_out)]) == 0
+    assert json.loads(one_out.read_text()) == answers[3]
+
+
+def test_bad_batch_line_names_line_and_field_and_writes_nothing(
+    small_model: Path, small_world: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    image = str(small_world / str(_manifest(small_world)[0]["image"]))
+    requests = tmp_path / "requests.jsonl"
+    requests.write_text(
+        json.dumps({"image": image, "instruction": "outline it"}) + "\n"
+        + json.dumps({"image": image, "instruction": "   "}) + "\n"
+    )
+    out = tmp_path / "answers.jsonl"
+    assert main(["recommend", "--model", str(small_model), "--batch", str(requests),
+                 "--output", str(out)]) == 1
+    error = capsys.readouterr().err
+    assert "requests.jsonl, line 2: field 'instruction': the instruction is empty" in error
+    assert not out.exists()
+
+
+def test_corrupt_photo_is_a_clear_error(
+    small_model: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    broken = tmp_path / "broken.jpg"
+    broken.write_bytes(b"\xff\xd8\xff\xe0 truncated")
+    assert main(["recommend", "--model", str(small_model), "--image", str(broken),
+                 "--instruction", "scan the whole thing"]) == 1
+    assert f"{broken}" in capsys.readouterr().err
+
+
+def test_bad_manifest_fails_training_and_leaves_no_model(
+    small_world: Path, data_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "images").symlink_to(small_world / "images")
+    lines = (small_world / "manifest.jsonl").read_text().splitlines()
+    record = json.loads(lines[4])
+    record["parameters"]["exposure_time"] = 480
+    lines[4] = json.dumps(record)
+    (bad / "manifest.jsonl").write_text("\n".join(lines) + "\n")
+    model = tmp_path / "model.scanhd"
+    assert main(["train", "--data", str(bad), "--out", str(model), "--data-dir", str(data_dir),
+                 "--quiet"]) == 1
+    error = capsys.readouterr().err
+    assert "manifest.jsonl, line 5: field 'parameters.exposure_time'" in error
+    assert "480 us is not a level" in error
+    assert not model.exists()
+    assert list(tmp_path.glob(".model.scanhd.*")) == []
