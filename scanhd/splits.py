@@ -33,3 +33,38 @@ def key_split(keys: Sequence[str], test_share: float, seed: int) -> tuple[IntArr
     test = np.array([i for i, key in enumerate(keys) if key in test_keys], dtype=np.int64)
     train = np.array([i for i, key in enumerate(keys) if key not in test_keys], dtype=np.int64)
     return train, test
+
+
+def factor_split(
+    keys: Sequence[str],
+    factor: Sequence[str],
+    held_out: str,
+    test_share: float,
+    seed: int,
+) -> tuple[IntArray, IntArray]:
+    """Cross-split: unseen keys under an unseen level of one factor.
+
+    Keys are split as in :func:`key_split`; the training side keeps only the views whose
+    ``factor`` (position, rotation or lighting) is not ``held_out``, the test side only those
+    whose factor is ``held_out``. So a test view differs from everything trained on both in its
+    key and in that factor, and no key is on both sides.
+    """
+    if held_out not in set(factor):
+        raise ValueError(f"no sample has the held-out level {held_out!r}")
+    train, test = key_split(keys, test_share, seed)
+    train = np.array([i for i in train if factor[i] != held_out], dtype=np.int64)
+    test = np.array([i for i in test if factor[i] == held_out], dtype=np.int64)
+    return train, test
+
+
+def subsample_keys(
+    keys: Sequence[str], indices: IntArray, fraction: float, seed: int
+) -> IntArray:
+    """The rows of ``indices`` belonging to a random ``fraction`` of their keys (at least one)."""
+    if not 0 < fraction <= 1:
+        raise ValueError("fraction must lie in (0, 1]")
+    distinct = sorted({keys[i] for i in indices})
+    rng = np.random.default_rng(seed)
+    keep_count = max(1, round(fraction * len(distinct)))
+    kept = {distinct[i] for i in rng.permutation(len(distinct))[:keep_count]}
+    return np.array([i for i in indices if keys[i] in kept], dtype=np.int64)

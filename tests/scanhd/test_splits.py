@@ -1,6 +1,8 @@
 import pytest
 
-from scanhd.splits import key_split
+import numpy as np
+
+from scanhd.splits import factor_split, key_split, subsample_keys
 
 
 def test_key_split_keeps_every_key_on_one_side() -> None:
@@ -24,3 +26,28 @@ def test_key_split_needs_two_keys_and_a_share() -> None:
         key_split(["a", "b"], 1.0, 0)
     train, test = key_split(["a", "b"], 0.01, 0)
     assert len(train) == len(test) == 1
+
+
+def test_factor_split_holds_out_keys_and_the_factor_level() -> None:
+    keys, lighting = [], []
+    for key in range(12):
+        for view in range(27):
+            keys.append(f"k{key}")
+            lighting.append(("full", "side", "dark")[view % 3])
+    train, test = factor_split(keys, lighting, "dark", 0.25, seed=4)
+    assert {lighting[i] for i in test} == {"dark"}
+    assert "dark" not in {lighting[i] for i in train}
+    assert {keys[i] for i in train}.isdisjoint({keys[i] for i in test})
+    assert len(test) == 3 * 9  # three test keys, nine dark views each
+    with pytest.raises(ValueError, match="held-out level"):
+        factor_split(keys, lighting, "night", 0.25, 0)
+
+
+def test_subsample_keys_takes_whole_keys() -> None:
+    keys = [f"k{i // 3}" for i in range(30)]
+    indices = np.arange(30)
+    half = subsample_keys(keys, indices, 0.5, seed=0)
+    assert len(half) == 15
+    kept = {keys[i] for i in half}
+    assert all(keys[i] in kept for i in half) and len(kept) == 5
+    assert subsample_keys(keys, indices, 1.0, seed=0).tolist() == indices.tolist()
