@@ -1,0 +1,420 @@
+"""A weight-free photometric descriptor of the surface in a pre-scan photo.
+
+The laser profiler's exposure, CMOS dynamic range and light intensity depend on how the target
+surface reflects light (specular, neutral, dark or mixed), while the room light of the photo
+(full, side or dark) must not matter. The descriptor therefore looks at the surface *through*
+the room light, with four tools used throughout:
+
+- **Log domain.** A room light multiplies pixel values (also after the camera's gamma curve,
+  which is a power law), so in ``log(Y)`` it becomes an additive offset that differences and
+  gradients cancel.
+- **Illumination surface.** The outer ring of the photo is mostly background. A smooth
+  quadratic fitted robustly to the ring's log-luminance models room light times background
+  albedo, a side light's gradient included; subtracting it leaves ``R``, the log-reflectance of
+  every pixel relative to the background under the same light.
+- **Own statistics.** Thresholds are relative to the photo's own background or object median,
+  never absolute grey levels, so a dim photo of a black part is not confused with a brightly
+  lit photo of a grey one. Ratios stop at about 2x (0.75 in log of gamma-encoded values):
+  beyond that the camera clips bright light and the ratio depends on the room light.
+- **Soft counting.** Histograms spread each value over its two nearest bins and fractions use
+  a short ramp instead of a hard threshold, so a few noisy pixels of a dim photo move a feature
+  a little instead of switching it on.
+
+Statistics of reflectance are taken on a 3x3-smoothed copy, since dim photos are noisy and
+noise would otherwise read as texture; highlights are taken on the unsmoothed one because they
+are small. Pixels that differ from the background model in reflectance or chromaticity form
+the foreground (the object); when fewer than 3% do, the object looks like the background and
+a central window stands in for it.
+
+Feature blocks, in order (see :data:`FEATURE_NAMES`), each with the reason it is there:
+
+1. ``albedo``: quantiles of the object's reflectance relative to the background. Separates
+   dark (black, low albedo) from neutral targets whatever the exposure of the photo.
+2. ``fg_rel``: histogram of object reflectance around its own median. Its shape tells matte
+   (narrow), specular (bright tail) and mixed (bimodal, wide) apart.
+3. ``fg_abs``: histogram of object reflectance relative to the background: the albedo level
+   of each part of the object.
+4. ``highlight``: fractions of object pixels well above the object's median and of sharp
+   peaks above their 9x9 neighbourhood, and how colourless the bright pixels are. Polished
+   metal and glass show small, sharp highlights in the colour of the light; a bright matte
+   patch is larger and keeps its own colour.
+5. ``dark``: fractions of object pixels far below the background and below the object's own
+   median: low-albedo surfaces and the dark half of mixed ones.
+6. ``scene``: histogram and percentile spreads of the whole photo's reflectance once the
+   illumination surface is removed: the dynamic range the scene itself has.
+7. ``contrast``: distribution of reflectance contrast within 8x8 blocks of the object. Mixed
+   surfaces have strong contrast at that scale, matte ones little.
+8. ``gradient``: gradient energy of log-luminance on a 4x4 grid and an orientation histogram,
+   both relative to the photo's own mean gradient, plus that mean on the object: where the
+   object's edges are and how they run (object identity, so its default surface), free of the
+   light level because log gradients ignore a multiplicative light.
+9. ``texture``: fine-scale (Laplacian) energy of log-luminance on the same grid relative to
+   its own mean, and its ratio to the gradient energy: dense texture (boards, knurling)
+   against smooth faces.
+10. ``chroma``: chromaticity (r and g: channels divided by their sum, so free of intensity) of
+    the object and the background and their distance, a saturation-weighted hue histogram of
+    the object and global r and g histograms. Colour identifies boards, anodised and bare
+    metal parts.
+11. ``shape``: foreground area fraction and whether the central window stood in for it.
+
+Photos are downscaled to 160x120 first (averaging every source pixel, which also averages
+sensor noise), which keeps one descriptor to a few milliseconds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from PIL import Image
+
+FloatArray = NDArray[np.float32]
+F64 = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+# Part of the encoder fingerprint: bump it whenever any computation below changes.
+VERSION = "photometric-1"
+
+WIDTH, HEIGHT = 160, 120
+RING = 12  # outer pixels that model the background: 10% of each side
+GRID = 4
+BLOCK = 8
+RAMP = 0.1  # width of the soft thresholds, in log reflectance
+LUMA = (0.299, 0.587, 0.114)
+
+ALBEDO_QUANTILES = (0.1, 0.25, 0.5, 0.75, 0.9)
+# (first centre, last centre, bins) of the soft histograms.
+FG_REL_BINS = (-1.5, 0.75, 10)
+FG_ABS_BINS = (-2.5, 0.75, 10)
+SCENE_BINS = (-2.0, 0.75, 8)
+CONTRAST_BINS = (0.0, 0.36, 7)
+CHROMA_BINS = (0.15, 0.55, 8)
+HIGHLIGHT_STEPS = (0.2, 0.35, 0.5)
+PEAK_STEPS = (0.15, 0.3)
+DARK_STEPS = (-0.5, -0.9, -1.3)
+DARK_REL_STEPS = (-0.4, -0.8)
+HUE_BINS = 8
+ORIENTATION_BINS = 8
+
+
+def _names() -> tuple[str, ...]:
+    names = [f"albedo_q{round(q * 100)}" for q in ALBEDO_QUANTILES]
+    names += [f"fg_rel_{i}" for i in range(FG_REL_BINS[2])]
+    names += [f"fg_abs_{i}" for i in range(FG_ABS_BINS[2])]
+    names += [f"highlight_above_{s}" for s in HIGHLIGHT_STEPS]
+    names += [f"highlight_peak_{s}" for s in PEAK_STEPS]
+    names += ["highlight_whiteness"]
+    names += [f"dark_below_bg_{-s}" for s in DARK_STEPS]
+    names += [f"dark_below_fg_{-s}" for s in DARK_REL_STEPS]
+    names += [f"scene_{i}" for i in range(SCENE_BINS[2])]
+    names += ["scene_spread_99_50", "scene_spread_50_1", "scene_spread_90_10"]
+    names += [f"contrast_{i}" for i in range(CONTRAST_BINS[2])]
+    names += ["contrast_mean"]
+    names += [f"gradient_cell_{i}" for i in range(GRID * GRID)]
+    names += [f"gradient_orientation_{i}" for i in range(ORIENTATION_BINS)]
+    names += ["gradient_level"]
+    names += [f"texture_cell_{i}" for i in range(GRID * GRID)]
+    names += ["texture_to_gradient"]
+    names += ["chroma_fg_r", "chroma_fg_g", "chroma_fg_saturation", "chroma_bg_r", "chroma_bg_g"]
+    names += ["chroma_fg_bg_distance"]
+    names += [f"chroma_fg_hue_{i}" for i in range(HUE_BINS)]
+    names += [f"chroma_r_{i}" for i in range(CHROMA_BINS[2])]
+    names += [f"chroma_g_{i}" for i in range(CHROMA_BINS[2])]
+    names += ["shape_area", "shape_fallback"]
+    return tuple(names)
+
+
+FEATURE_NAMES: tuple[str, ...] = _names()
+
+
+class PhotometricDescriptor:
+    """Deterministic, lighting-robust surface descriptor of an RGB photo.
+
+    :meth:`describe` maps one photo to a float32 vector of length :attr:`dim`;
+    :meth:`describe_batch` stacks them into ``(n, dim)``.
+    """
+
+    version = VERSION
+
+    @property
+    def dim(self) -> int:
+        """Length of one descriptor."""
+        return len(FEATURE_NAMES)
+
+    def describe_batch(self, images: Sequence[Image.Image]) -> FloatArray:
+        """``(n,)`` photos -> ``(n, dim)`` float32."""
+        out = np.empty((len(images), self.dim), dtype=np.float32)
+        for row, image in enumerate(images):
+            out[row] = self.describe(image)
+        return out
+
+    def describe(self, image: Image.Image) -> FloatArray:
+        """One photo of any size -> ``(dim,)`` float32."""
+        rgb = _downscale(image)
+        smooth_rgb = _box_mean(rgb, 1)
+        luma = _luma(rgb)
+        smooth_luma = _luma(smooth_rgb)
+        # A noise floor relative to the photo's own level keeps the log of black pixels from
+        # exploding in dim photos without tying the descriptor to an absolute grey level.
+        floor = 0.02 * float(_quantiles(smooth_luma, (0.5,))[0]) + 1e-4
+        log_luma = np.log(luma + floor)
+        smooth_log = np.log(smooth_luma + floor)
+        chroma = smooth_rgb[:2] / (smooth_rgb.sum(axis=0) + 3.0 * floor)
+        saturation = _saturation(smooth_rgb)
+
+        illumination, ring_inliers = _illumination(smooth_log)
+        reflectance = log_luma - illumination
+        smooth = smooth_log - illumination
+        bg_chroma = np.array([_quantiles(plane[ring_inliers], (0.5,))[0] for plane in chroma])
+        foreground, fallback = _foreground(smooth, chroma, bg_chroma)
+
+        object_smooth = smooth[foreground]
+        quantiles = _quantiles(object_smooth, ALBEDO_QUANTILES)
+        median = float(quantiles[2])
+        return np.concatenate(
+            [
+                quantiles,
+                _soft_histogram(object_smooth - median, FG_REL_BINS),
+                _soft_histogram(object_smooth, FG_ABS_BINS),
+                _highlights(reflectance, foreground, median, saturation),
+                _darks(object_smooth, median),
+                _scene(smooth),
+                _contrast(reflectance, smooth, foreground),
+                *_structure(smooth, foreground),
+                _chroma(chroma, smooth_rgb, saturation, foreground, bg_chroma),
+                [foreground.mean(), float(fallback)],
+            ]
+        ).astype(np.float32)
+
+
+def _downscale(image: Image.Image) -> F64:
+    """Any photo -> ``(3, HEIGHT, WIDTH)`` float64 in [0, 1], channel planes contiguous."""
+    if image.mode != "RGB":
+        image = image.convert("RGB")
+    # Integer box reduction first: several times faster than a general resize, same average.
+    factor = min(image.width // WIDTH, image.height // HEIGHT)
+    if factor > 1:
+        image = image.reduce(factor)
+    if image.size != (WIDTH, HEIGHT):
+        image = image.resize((WIDTH, HEIGHT), Image.Resampling.BOX)
+    return np.ascontiguousarray(np.asarray(image, dtype=np.float64).transpose(2, 0, 1)) / 255.0
+
+
+def _luma(rgb: F64) -> F64:
+    """``(3, H, W)`` -> ``(H, W)`` Rec. 601 luma."""
+    luma: F64 = LUMA[0] * rgb[0] + LUMA[1] * rgb[1] + LUMA[2] * rgb[2]
+    return luma
+
+
+def _ring_mask() -> BoolArray:
+    """``(HEIGHT, WIDTH)``, True on the outer ring that models the background."""
+    mask = np.zeros((HEIGHT, WIDTH), dtype=bool)
+    mask[:RING, :] = mask[-RING:, :] = mask[:, :RING] = mask[:, -RING:] = True
+    return mask
+
+
+def _quadratic_basis() -> F64:
+    """``(HEIGHT * WIDTH, 6)``: 1, x, y, x^2, xy, y^2 with coordinates in [-1, 1]."""
+    y, x = np.mgrid[-1 : 1 : HEIGHT * 1j, -1 : 1 : WIDTH * 1j]
+    return np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=-1).reshape(-1, 6)
+
+
+def _centre_mask() -> BoolArray:
+    mask = np.zeros((HEIGHT, WIDTH), dtype=bool)
+    mask[HEIGHT // 4 : -HEIGHT // 4, WIDTH // 4 : -WIDTH // 4] = True
+    return mask
+
+
+RING_MASK = _ring_mask()
+RING_INDEX = np.flatnonzero(RING_MASK)
+BASIS = _quadratic_basis()
+RING_BASIS = BASIS[RING_INDEX]
+CENTRE_MASK = _centre_mask()
+
+
+def _illumination(log_luma: F64) -> tuple[F64, BoolArray]:
+    """Fit room light x background albedo to the outer ring.
+
+    A quadratic in log space follows a side light's gradient across the frame. The fit is
+    repeated without the ring pixels it explains worst, since the object can reach into the
+    ring. ``(HEIGHT, WIDTH)`` -> illumination surface and ring inliers, both that shape.
+    """
+    ring_values = log_luma.reshape(-1)[RING_INDEX]
+    use = np.ones(RING_INDEX.size, dtype=bool)
+    for _ in range(2):
+        basis = RING_BASIS[use]
+        # Normal equations: six unknowns, so a 6x6 solve instead of a least-squares SVD.
+        coefficients = np.linalg.solve(basis.T @ basis, basis.T @ ring_values[use])
+        residual = np.abs(ring_values - RING_BASIS @ coefficients)
+        spread = 1.4826 * float(_quantiles(residual[use], (0.5,))[0])
+        use = residual <= max(2.5 * spread, 0.05)
+    inliers = np.zeros(HEIGHT * WIDTH, dtype=bool)
+    inliers[RING_INDEX[use]] = True
+    surface = (BASIS @ coefficients).reshape(HEIGHT, WIDTH)
+    return surface, inliers.reshape(HEIGHT, WIDTH)
+
+
+def _foreground(reflectance: F64, chroma: F64, bg_chroma: F64) -> tuple[BoolArray, bool]:
+    """Pixels whose reflectance or chromaticity departs from the background, and whether the
+    central window stood in for them."""
+    chroma_distance = np.abs(chroma[0] - bg_chroma[0]) + np.abs(chroma[1] - bg_chroma[1])
+    departs = (np.abs(reflectance) > 0.2) | (chroma_distance > 0.04)
+    # A 3x3 majority vote drops isolated noisy pixels, which dim photos have many of.
+    mask = _box_mean(departs.astype(np.float64), 1) > 0.5
+    if mask.mean() >= 0.03:
+        return mask, False
+    return CENTRE_MASK, True
+
+
+def _box_mean(values: F64, radius: int) -> F64:
+    """Mean over a ``(2 radius + 1)`` square window on the last two axes, edges reflected."""
+    size = 2 * radius + 1
+    pad = [(0, 0)] * (values.ndim - 2) + [(radius, radius), (radius, radius)]
+    padded = np.pad(values, pad, mode="reflect")
+    height, width = values.shape[-2:]
+    # Separable: shifted copies summed along rows, then along columns.
+    rows = sum(padded[..., i : i + height, :] for i in range(1, size)) + padded[..., :height, :]
+    total = sum(rows[..., j : j + width] for j in range(1, size)) + rows[..., :width]
+    return np.asarray(total) / (size * size)
+
+
+def _quantiles(values: F64, levels: tuple[float, ...]) -> F64:
+    """Nearest-rank quantiles of any-shaped ``values`` -> ``(len(levels),)``, one partition."""
+    flat = values.reshape(-1)
+    ranks = [round(level * (flat.size - 1)) for level in levels]
+    return np.partition(flat, ranks)[ranks]
+
+
+def _soft_histogram(values: F64, bins: tuple[float, float, int]) -> F64:
+    """Fractions of ``values`` near each of ``bins`` evenly spaced centres.
+
+    Each value is shared linearly between its two nearest centres; values beyond the outer
+    centres count fully there.
+    """
+    first, last, count = bins
+    position = (np.clip(values, first, last) - first) / (last - first) * (count - 1)
+    low = np.minimum(position.astype(np.int64), count - 2)
+    upper = position - low
+    weights = np.bincount(low, 1.0 - upper, minlength=count)
+    weights[1:] += np.bincount(low, upper, minlength=count - 1)[: count - 1]
+    return weights / max(values.size, 1)
+
+
+def _soft_fraction_above(values: F64, threshold: float) -> float:
+    return float(np.clip((values - threshold) / RAMP + 0.5, 0.0, 1.0).mean())
+
+
+def _highlights(reflectance: F64, foreground: BoolArray, median: float, saturation: F64) -> F64:
+    """Block 4: bright fractions, sharp local peaks and the whiteness of bright pixels."""
+    bright = reflectance[foreground] - median
+    above = [_soft_fraction_above(bright, step) for step in HIGHLIGHT_STEPS]
+    peak = (reflectance - _box_mean(reflectance, 4))[foreground]
+    peaks = [_soft_fraction_above(peak, step) for step in PEAK_STEPS]
+    # Weighted by how bright each pixel is, so the feature fades out instead of jumping when
+    # an object has no highlight at all.
+    weight = np.clip((bright - HIGHLIGHT_STEPS[0]) / RAMP + 0.5, 0.0, 1.0)
+    whiteness = float(((1.0 - saturation[foreground]) * weight).sum() / (weight.sum() + 1.0))
+    return np.array([*above, *peaks, whiteness])
+
+
+def _darks(object_smooth: F64, median: float) -> F64:
+    """Block 5: fractions far below the background and below the object's own median."""
+    below_bg = [_soft_fraction_above(-object_smooth, -step) for step in DARK_STEPS]
+    relative = median - object_smooth
+    below_fg = [_soft_fraction_above(relative, -step) for step in DARK_REL_STEPS]
+    return np.array(below_bg + below_fg)
+
+
+def _scene(smooth: F64) -> F64:
+    """Block 6: whole-photo reflectance histogram and percentile spreads."""
+    p1, p10, p50, p90, p99 = _quantiles(smooth, (0.01, 0.1, 0.5, 0.9, 0.99))
+    spreads = [min(p99 - p50, 0.75), p50 - p1, p90 - p10]
+    return np.concatenate([_soft_histogram(smooth.reshape(-1), SCENE_BINS), spreads])
+
+
+def _contrast(reflectance: F64, smooth: F64, foreground: BoolArray) -> F64:
+    """Block 7: reflectance contrast in 8x8 blocks that are mostly object, noise removed.
+
+    Pixel noise adds to a block's variance; what the 3x3 smoothing took away from the block
+    (``reflectance - smooth``) is mostly that noise, of which about 1/8 survives smoothing, so
+    that share is subtracted. Without it a dim photo of a flat part reads as textured.
+    """
+    rows, cols = HEIGHT // BLOCK, WIDTH // BLOCK
+    variance = smooth.reshape(rows, BLOCK, cols, BLOCK).var(axis=(1, 3))
+    residual = (reflectance - smooth).reshape(rows, BLOCK, cols, BLOCK)
+    noise = np.square(residual).mean(axis=(1, 3))
+    stds = np.sqrt(np.maximum(variance - noise / 8.0, 0.0))
+    coverage = foreground.reshape(rows, BLOCK, cols, BLOCK).mean(axis=(1, 3))
+    # A thin object covers no block by half; its most covered blocks stand in then.
+    chosen = stds[coverage >= min(0.5, float(coverage.max()))]
+    return np.concatenate([_soft_histogram(chosen, CONTRAST_BINS), [chosen.mean()]])
+
+
+def _structure(log_luma: F64, foreground: BoolArray) -> tuple[F64, F64]:
+    """Blocks 8 and 9: gradient and texture energy on a grid, relative to their own means."""
+    dy, dx = np.gradient(log_luma)
+    magnitude = np.hypot(dx, dy)
+    mean_magnitude = float(magnitude.mean()) + 1e-6
+    # Orientation modulo 180 degrees: an edge is the same edge whichever side is brighter.
+    angle = np.mod(np.arctan2(dy, dx), np.pi)
+    bins = np.minimum((angle * (ORIENTATION_BINS / np.pi)).astype(np.int64), ORIENTATION_BINS - 1)
+    # Weighted by squared magnitude so that edges, not the noise of flat areas, set it.
+    energy = (magnitude * magnitude).ravel()
+    orientation = np.bincount(bins.ravel(), energy, minlength=ORIENTATION_BINS)
+    gradient = np.concatenate(
+        [
+            _grid_means(magnitude) / mean_magnitude,
+            orientation / (orientation.sum() + 1e-12),
+            [np.log(float(magnitude[foreground].mean()) + 1e-4)],
+        ]
+    )
+
+    laplacian = np.zeros_like(log_luma)
+    laplacian[1:-1, 1:-1] = np.abs(
+        4 * log_luma[1:-1, 1:-1]
+        - log_luma[:-2, 1:-1]
+        - log_luma[2:, 1:-1]
+        - log_luma[1:-1, :-2]
+        - log_luma[1:-1, 2:]
+    )
+    mean_laplacian = float(laplacian.mean()) + 1e-6
+    texture = np.concatenate(
+        [_grid_means(laplacian) / mean_laplacian, [np.log(mean_laplacian / mean_magnitude)]]
+    )
+    return gradient, texture
+
+
+def _grid_means(values: F64) -> F64:
+    """``(HEIGHT, WIDTH)`` -> ``(GRID * GRID,)`` cell means, row-major."""
+    cells: F64 = values.reshape(GRID, HEIGHT // GRID, GRID, WIDTH // GRID).mean(axis=(1, 3))
+    return cells.ravel()
+
+
+def _saturation(rgb: F64) -> F64:
+    """``(3, H, W)`` -> ``(H, W)`` HSV saturation."""
+    high = np.maximum(np.maximum(rgb[0], rgb[1]), rgb[2])
+    low = np.minimum(np.minimum(rgb[0], rgb[1]), rgb[2])
+    saturation: F64 = (high - low) / (high + 1e-3)
+    return saturation
+
+
+def _chroma(chroma: F64, rgb: F64, saturation: F64, foreground: BoolArray, bg_chroma: F64) -> F64:
+    """Block 10: object and background chromaticity, object hue, global r and g histograms."""
+    fg_mean = chroma[:, foreground].mean(axis=1)
+    object_saturation = saturation[foreground]
+    red, green, blue = rgb[:, foreground]
+    hue = np.arctan2(np.sqrt(3.0) * (green - blue), 2 * red - green - blue)
+    bins = np.minimum(((hue + np.pi) * (HUE_BINS / (2 * np.pi))).astype(np.int64), HUE_BINS - 1)
+    hues = np.bincount(bins, object_saturation, minlength=HUE_BINS) / object_saturation.size
+    return np.concatenate(
+        [
+            fg_mean,
+            [object_saturation.mean()],
+            bg_chroma,
+            [np.abs(fg_mean - bg_chroma).sum()],
+            hues,
+            _soft_histogram(chroma[0].reshape(-1), CHROMA_BINS),
+            _soft_histogram(chroma[1].reshape(-1), CHROMA_BINS),
+        ]
+    )
