@@ -103,7 +103,7 @@ def capsule(ax: float, ay: float, bx: float, by: float, radius_a: float, radius_
 class Texture:
     """A baked object, packed into 8-bit images so warping it into a photo is cheap.
 
-    ``surface`` holds sqrt-encoded albedo and coverage, ``reflect`` the mirror reflectance
+    ``surface`` holds the sqrt-encoded albedo, ``reflect`` the mirror reflectance
     and gloss, ``normal`` the normal's x and y. ``thickness`` (pixels) sets shadow length.
     """
 
@@ -219,11 +219,10 @@ class Canvas:
         ny = -slope_y + self.grain[..., 1]
         norm = np.sqrt(nx * nx + ny * ny + 1.0)
         albedo = np.sqrt(np.clip(self.albedo, 0.0, 1.0))
-        surface = np.dstack([albedo, self.cover[..., None]])
         reflect = np.dstack([np.clip(self.mirror, 0.0, 1.0), np.clip(self.gloss, 0.0, 1.0)])
         normal = np.dstack([nx / norm, ny / norm]) * 127.0 + 128.0
         return Texture(
-            surface=Image.fromarray(_to_bytes(surface * 255.0), "RGBA"),
+            surface=Image.fromarray(_to_bytes(albedo * 255.0), "RGB"),
             reflect=Image.fromarray(_to_bytes(reflect * 255.0), "RGBA"),
             normal=Image.fromarray(_to_bytes(normal), "LA"),
             cover=Image.fromarray(_to_bytes(self.cover * 255.0), "L"),

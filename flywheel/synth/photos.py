@@ -177,7 +177,8 @@ def _reach(width: int, height: int, angle: float) -> tuple[float, float]:
 
 
 def _clamp(value: float, low: float, high: float) -> float:
-    return float(FRAME_WIDTH / 2 if low > high else min(max(value, low), high))
+    """``value`` within [low, high]; the middle when the object is too big for the window."""
+    return float((low + high) / 2 if low > high else min(max(value, low), high))
 
 
 def _bounding_box(texture: Texture, pose: Pose) -> tuple[int, int, int, int]:
@@ -222,7 +223,7 @@ def _pose_geometry(texture: Texture, pose: Pose) -> _Geometry:
     surface = _warp(texture.surface, size, data, smooth=False)
     reflect = _warp(texture.reflect, size, data, smooth=False)
     normal = _warp(texture.normal, size, data, smooth=False)
-    albedo = surface[..., :3] * np.float32(1 / 255.0)
+    albedo = surface * np.float32(1 / 255.0)
     tx = (normal[..., 0] - 128.0) * np.float32(1 / 127.0)
     ty = (normal[..., 1] - 128.0) * np.float32(1 / 127.0)
     cos, sin = np.float32(np.cos(pose.angle)), np.float32(np.sin(pose.angle))

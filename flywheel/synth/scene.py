@@ -137,6 +137,7 @@ def _env_axes() -> tuple[Array, Array]:
 
 
 _ENV_X, _ENV_Y = _env_axes()
+_ROOM_PIXEL = np.float32(2.0 / (_ROOM_SIZE - 1))
 
 
 def _double(env: Array) -> Array:
@@ -174,20 +175,32 @@ def _room(rng: np.random.Generator, curtain: float) -> Array:
     return np.repeat(room[..., None], 3, axis=2)
 
 
+def _coverage(inside_by: Array) -> Array:
+    """Anti-aliased coverage (H, W, 1) from how far inside a shape each room pixel lies."""
+    coverage: Array = np.clip(inside_by / _ROOM_PIXEL + 0.5, 0.0, 1.0)[..., None]
+    return coverage
+
+
+def _paint(env: Array, coverage: Array, radiance: Array | np.float32) -> None:
+    env += (radiance - env) * coverage
+
+
 def _robot(env: Array, rng: np.random.Generator, curtain: float) -> None:
     """The wrist camera straight above and the arm reaching out: dark, in front of any light."""
-    radius = np.hypot(_ENV_X, _ENV_Y)
     angle = rng.uniform(0, 2 * np.pi)
     ax, ay = np.cos(angle), np.sin(angle)
     along = np.clip(_ENV_X * ax + _ENV_Y * ay, 0.0, 0.75)
     off_arm = np.hypot(_ENV_X - along * ax, _ENV_Y - along * ay)
-    env[(off_arm < 0.045) | (radius < 0.06)] = np.float32(curtain * 0.15)
+    inside_by = np.maximum(0.045 - off_arm, 0.06 - np.hypot(_ENV_X, _ENV_Y))
+    _paint(env, _coverage(inside_by), np.float32(curtain * 0.15))
 
 
 def _panel(env: Array, centre: tuple[float, float], half: tuple[float, float], glow: Array) -> None:
     """Add a rectangular light source (its radiance per channel) to an environment map."""
-    inside = (np.abs(_ENV_X - centre[0]) < half[0]) & (np.abs(_ENV_Y - centre[1]) < half[1])
-    env[inside] = glow
+    inside_by = np.minimum(
+        half[0] - np.abs(_ENV_X - centre[0]), half[1] - np.abs(_ENV_Y - centre[1])
+    )
+    _paint(env, _coverage(inside_by), glow)
 
 
 def _unit(x: float, y: float, z: float) -> Array:
@@ -197,17 +210,21 @@ def _unit(x: float, y: float, z: float) -> Array:
 
 @dataclass(frozen=True)
 class _Room:
+    """One lighting of the room, before it meets the instance's table."""
+
     env: Array
     light: Array
     key: Array
     ambient: float
     shadow_blur: float
     shadow_depth: float
-    exposure: float
+    tint: tuple[float, float, float]
+    """Colour cast of the room's light as the camera's white balance leaves it."""
     noise: float
 
 
 def _full_room(rng: np.random.Generator) -> _Room:
+    """Bright, even light: a large LED panel and a fill panel overhead, soft short shadows."""
     curtain = float(rng.uniform(0.05, 0.08))
     env = _room(rng, curtain)
     main = (float(rng.uniform(-0.12, 0.12)), float(rng.uniform(-0.12, 0.02)))
@@ -217,10 +234,20 @@ def _full_room(rng: np.random.Generator) -> _Room:
     _robot(env, rng, curtain)
     light = _unit(main[0] * 0.6 + fill[0] * 0.4, main[1] * 0.6 + fill[1] * 0.4, 1.6)
     key = np.full((FRAME_HEIGHT, FRAME_WIDTH), rng.uniform(0.62, 0.72), np.float32)
-    return _Room(env, light, key, float(rng.uniform(0.42, 0.5)), 9.0, 0.45, 1.0, 0.003)
+    return _Room(
+        env=env,
+        light=light,
+        key=key,
+        ambient=float(rng.uniform(0.42, 0.5)),
+        shadow_blur=9.0,
+        shadow_depth=0.45,
+        tint=(1.0, 1.0, 1.0),
+        noise=0.003,
+    )
 
 
 def _side_room(rng: np.random.Generator) -> _Room:
+    """One low light from the left or right: fall-off across the frame, long shadows."""
     side = -1.0 if rng.random() < 0.5 else 1.0
     curtain = float(rng.uniform(0.012, 0.02))
     env = _room(rng, curtain)
@@ -232,10 +259,20 @@ def _side_room(rng: np.random.Generator) -> _Room:
     light = _unit(side * 0.84, height, float(rng.uniform(0.3, 0.4)))
     distance = (_GRID_X / FRAME_WIDTH) if side < 0 else (1.0 - _GRID_X / FRAME_WIDTH)
     key = (float(rng.uniform(1.7, 2.0)) * np.exp(-2.1 * distance)).astype(np.float32)
-    return _Room(env, light, key, float(rng.uniform(0.05, 0.07)), 3.0, 0.92, 1.0, 0.0045)
+    return _Room(
+        env=env,
+        light=light,
+        key=key,
+        ambient=float(rng.uniform(0.05, 0.07)),
+        shadow_blur=3.0,
+        shadow_depth=0.92,
+        tint=(1.0, 1.0, 1.0),
+        noise=0.0045,
+    )
 
 
 def _dark_room(rng: np.random.Generator) -> _Room:
+    """A dim room: a small lamp and a monitor's glow, so the photo is dark and noisy."""
     curtain = float(rng.uniform(0.006, 0.01))
     env = _room(rng, curtain)
     angle, reach = rng.uniform(0, 2 * np.pi), rng.uniform(0.1, 0.3)
@@ -246,7 +283,16 @@ def _dark_room(rng: np.random.Generator) -> _Room:
     _robot(env, rng, curtain)
     light = _unit(lamp[0], lamp[1], 0.9)
     key = np.full((FRAME_HEIGHT, FRAME_WIDTH), rng.uniform(0.08, 0.11), np.float32)
-    return _Room(env, light, key, float(rng.uniform(0.03, 0.04)), 7.0, 0.6, 1.0, 0.009)
+    return _Room(
+        env=env,
+        light=light,
+        key=key,
+        ambient=float(rng.uniform(0.03, 0.04)),
+        shadow_blur=7.0,
+        shadow_depth=0.6,
+        tint=(0.92, 0.97, 1.1),
+        noise=0.009,
+    )
 
 
 _ROOMS = {Lighting.FULL: _full_room, Lighting.SIDE: _side_room, Lighting.DARK: _dark_room}
@@ -315,9 +361,7 @@ def build_stage(rng: np.random.Generator) -> Stage:
     for lighting, make_room in _ROOMS.items():
         room = make_room(rng)
         env_soft = _soften(room.env).reshape(-1, 3)
-        gain = room.exposure * (1.0 + white) * np.float32(TONE_STEPS)
-        if lighting is Lighting.DARK:
-            gain = gain * np.array([0.92, 0.97, 1.1], np.float32)
+        gain = np.asarray(room.tint, np.float32) * (1.0 + white) * np.float32(TONE_STEPS)
         response = (_VIGNETTE[..., None] * gain[None, None, :]).astype(np.float32)
         key_part = albedo * (room.key * room.light[2])[..., None]
         table_lit = albedo * np.float32(room.ambient)

@@ -6,7 +6,7 @@ import numpy as np
 
 from flywheel.synth.canvas import Canvas, Texture, box, capsule, disc, ring
 from flywheel.synth.drawings.parts import gold_fingers
-from flywheel.synth.finishes import CHROME, NICKEL, black, metal, solder_mask
+from flywheel.synth.finishes import CHROME, COPPER, NICKEL, black, metal, solder_mask
 
 
 def gpu_cooler(rng: np.random.Generator) -> Texture:
@@ -37,7 +37,8 @@ def gpu_cooler(rng: np.random.Generator) -> Texture:
         u += pitch
     canvas.brush(box(0, 0, half_l, half_w), rng, 0.04)
 
-    pipe = metal(rng, CHROME if rng.random() < 0.5 else NICKEL, polish=0.92)
+    pipe_metals = (CHROME, NICKEL, COPPER)
+    pipe = metal(rng, pipe_metals[int(rng.integers(len(pipe_metals)))], polish=0.92)
     pipes = int(rng.integers(2, 5))
     for k in range(pipes):
         y = (k - (pipes - 1) / 2) * (width * 0.6 / max(pipes - 1, 1))
