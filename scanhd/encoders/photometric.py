@@ -80,6 +80,10 @@ WIDTH, HEIGHT = 160, 120
 RING = 12  # outer pixels that model the background: 10% of each side
 GRID = 4
 BLOCK = 8
+FLOOR = 0.02  # noise floor added before the log, relative to the median luma
+MIN_FOREGROUND = 0.015  # below this share of departing pixels the central window is used
+SHADOW_CHROMA = 0.02  # chromaticity distance under which a dark pixel may be table in shadow
+SHADOW_KEEP = 0.5  # shadow-like pixels are dropped when the rest is at least this share
 RAMP = 0.1  # width of the soft thresholds, in log reflectance
 LUMA = (0.299, 0.587, 0.114)
 
@@ -91,6 +95,8 @@ SCENE_BINS = (-2.0, 0.75, 8)
 CONTRAST_BINS = (0.0, 0.36, 7)
 CHROMA_BINS = (0.15, 0.55, 8)
 HIGHLIGHT_STEPS = (0.2, 0.35, 0.5)
+ABOVE_BG_STEPS = (0.3, 0.6)
+CLIP_LEVELS = (0.9, 0.97)
 PEAK_STEPS = (0.15, 0.3)
 DARK_STEPS = (-0.5, -0.9, -1.3)
 DARK_REL_STEPS = (-0.4, -0.8)
@@ -103,6 +109,8 @@ def _names() -> tuple[str, ...]:
     names += [f"fg_rel_{i}" for i in range(FG_REL_BINS[2])]
     names += [f"fg_abs_{i}" for i in range(FG_ABS_BINS[2])]
     names += [f"highlight_above_{s}" for s in HIGHLIGHT_STEPS]
+    names += [f"highlight_above_bg_{s}" for s in ABOVE_BG_STEPS]
+    names += [f"highlight_clipped_{level}" for level in CLIP_LEVELS]
     names += [f"highlight_peak_{s}" for s in PEAK_STEPS]
     names += ["highlight_whiteness"]
     names += [f"dark_below_bg_{-s}" for s in DARK_STEPS]
@@ -157,7 +165,7 @@ class PhotometricDescriptor:
         smooth_luma = _luma(smooth_rgb)
         # A noise floor relative to the photo's own level keeps the log of black pixels from
         # exploding in dim photos without tying the descriptor to an absolute grey level.
-        floor = 0.02 * float(_quantiles(smooth_luma, (0.5,))[0]) + 1e-4
+        floor = FLOOR * float(_quantiles(smooth_luma[::2, ::2], (0.5,))[0]) + 1e-4
         log_luma = np.log(luma + floor)
         smooth_log = np.log(smooth_luma + floor)
         chroma = smooth_rgb[:2] / (smooth_rgb.sum(axis=0) + 3.0 * floor)
@@ -168,8 +176,9 @@ class PhotometricDescriptor:
         smooth = smooth_log - illumination
         bg_chroma = np.array([_quantiles(plane[ring_inliers], (0.5,))[0] for plane in chroma])
         foreground, fallback = _foreground(smooth, chroma, bg_chroma)
+        core = _interior(foreground)
 
-        object_smooth = smooth[foreground]
+        object_smooth = smooth[core]
         quantiles = _quantiles(object_smooth, ALBEDO_QUANTILES)
         median = float(quantiles[2])
         return np.concatenate(
@@ -177,12 +186,12 @@ class PhotometricDescriptor:
                 quantiles,
                 _soft_histogram(object_smooth - median, FG_REL_BINS),
                 _soft_histogram(object_smooth, FG_ABS_BINS),
-                _highlights(reflectance, foreground, median, saturation),
+                _highlights(reflectance, luma, core, median, saturation),
                 _darks(object_smooth, median),
                 _scene(smooth),
                 _contrast(reflectance, smooth, foreground),
                 *_structure(smooth, foreground),
-                _chroma(chroma, smooth_rgb, saturation, foreground, bg_chroma),
+                _chroma(chroma, smooth_rgb, saturation, core, bg_chroma),
                 [foreground.mean(), float(fallback)],
             ]
         ).astype(np.float32)
@@ -227,7 +236,8 @@ def _centre_mask() -> BoolArray:
 
 
 RING_MASK = _ring_mask()
-RING_INDEX = np.flatnonzero(RING_MASK)
+# Every other ring pixel is plenty for six coefficients and halves the fit's cost.
+RING_INDEX = np.flatnonzero(RING_MASK)[::2]
 BASIS = _quadratic_basis()
 RING_BASIS = BASIS[RING_INDEX]
 CENTRE_MASK = _centre_mask()
@@ -257,14 +267,34 @@ def _illumination(log_luma: F64) -> tuple[F64, BoolArray]:
 
 def _foreground(reflectance: F64, chroma: F64, bg_chroma: F64) -> tuple[BoolArray, bool]:
     """Pixels whose reflectance or chromaticity departs from the background, and whether the
-    central window stood in for them."""
+    central window stood in for them.
+
+    A cast shadow departs too: darker, with the table's chromaticity. Such pixels are left out
+    when the rest still makes up most of the object (a lit part with its shadow); when they
+    are most of it, they are the part itself (a black part on a grey table) and stay.
+    """
     chroma_distance = np.abs(chroma[0] - bg_chroma[0]) + np.abs(chroma[1] - bg_chroma[1])
     departs = (np.abs(reflectance) > 0.2) | (chroma_distance > 0.04)
     # A 3x3 majority vote drops isolated noisy pixels, which dim photos have many of.
     mask = _box_mean(departs.astype(np.float64), 1) > 0.5
-    if mask.mean() >= 0.03:
-        return mask, False
-    return CENTRE_MASK, True
+    if mask.mean() < MIN_FOREGROUND:
+        return CENTRE_MASK, True
+    shadow_like = (reflectance < -0.2) & (chroma_distance < SHADOW_CHROMA)
+    lit = mask & ~shadow_like
+    if lit.sum() >= SHADOW_KEEP * mask.sum():
+        return lit, False
+    return mask, False
+
+
+def _interior(foreground: BoolArray) -> BoolArray:
+    """Foreground pixels whose 3x3 neighbourhood is all foreground.
+
+    The object's outline mixes it with the table in the downscaled pixels, which would read as
+    highlights on a black part or as dark spots on a white one. A part too thin to have an
+    interior (a quarter of its pixels) keeps its outline.
+    """
+    interior = _box_mean(foreground.astype(np.float64), 1) > 0.99
+    return interior if interior.sum() * 4 >= foreground.sum() else foreground
 
 
 def _box_mean(values: F64, radius: int) -> F64:
@@ -305,17 +335,28 @@ def _soft_fraction_above(values: F64, threshold: float) -> float:
     return float(np.clip((values - threshold) / RAMP + 0.5, 0.0, 1.0).mean())
 
 
-def _highlights(reflectance: F64, foreground: BoolArray, median: float, saturation: F64) -> F64:
-    """Block 4: bright fractions, sharp local peaks and the whiteness of bright pixels."""
+def _highlights(
+    reflectance: F64, luma: F64, foreground: BoolArray, median: float, saturation: F64
+) -> F64:
+    """Block 4: bright fractions, sharp local peaks and the whiteness of bright pixels.
+
+    A mirror reflects the room's lamps, which are far brighter than any lit matte surface:
+    such pixels rise above the table and clip the camera in every room light, while the
+    satin sheen of a black part stays below the table. Clipping is measured on the raw
+    luma, the one absolute level here, because the camera clips at a fixed value.
+    """
     bright = reflectance[foreground] - median
     above = [_soft_fraction_above(bright, step) for step in HIGHLIGHT_STEPS]
+    above_bg = [_soft_fraction_above(reflectance[foreground], step) for step in ABOVE_BG_STEPS]
+    object_luma = luma[foreground]
+    clipped = [float((object_luma >= level).mean()) for level in CLIP_LEVELS]
     peak = (reflectance - _box_mean(reflectance, 4))[foreground]
     peaks = [_soft_fraction_above(peak, step) for step in PEAK_STEPS]
     # Weighted by how bright each pixel is, so the feature fades out instead of jumping when
     # an object has no highlight at all.
     weight = np.clip((bright - HIGHLIGHT_STEPS[0]) / RAMP + 0.5, 0.0, 1.0)
     whiteness = float(((1.0 - saturation[foreground]) * weight).sum() / (weight.sum() + 1.0))
-    return np.array([*above, *peaks, whiteness])
+    return np.array([*above, *above_bg, *clipped, *peaks, whiteness])
 
 
 def _darks(object_smooth: F64, median: float) -> F64:
@@ -328,9 +369,11 @@ def _darks(object_smooth: F64, median: float) -> F64:
 
 def _scene(smooth: F64) -> F64:
     """Block 6: whole-photo reflectance histogram and percentile spreads."""
-    p1, p10, p50, p90, p99 = _quantiles(smooth, (0.01, 0.1, 0.5, 0.9, 0.99))
+    # Every other pixel of a smoothed image: the same statistics at half the cost.
+    sample = smooth[::2, ::2].reshape(-1)
+    p1, p10, p50, p90, p99 = _quantiles(sample, (0.01, 0.1, 0.5, 0.9, 0.99))
     spreads = [min(p99 - p50, 0.75), p50 - p1, p90 - p10]
-    return np.concatenate([_soft_histogram(smooth.reshape(-1), SCENE_BINS), spreads])
+    return np.concatenate([_soft_histogram(sample, SCENE_BINS), spreads])
 
 
 def _contrast(reflectance: F64, smooth: F64, foreground: BoolArray) -> F64:
@@ -353,15 +396,17 @@ def _contrast(reflectance: F64, smooth: F64, foreground: BoolArray) -> F64:
 
 def _structure(log_luma: F64, foreground: BoolArray) -> tuple[F64, F64]:
     """Blocks 8 and 9: gradient and texture energy on a grid, relative to their own means."""
-    dy, dx = np.gradient(log_luma)
+    dy, dx = (np.asarray(part, dtype=np.float64) for part in np.gradient(log_luma))
     magnitude = np.hypot(dx, dy)
     mean_magnitude = float(magnitude.mean()) + 1e-6
-    # Orientation modulo 180 degrees: an edge is the same edge whichever side is brighter.
-    angle = np.mod(np.arctan2(dy, dx), np.pi)
+    # Edges, not the noise of flat areas, set the orientations: only pixels above the mean
+    # gradient vote, weighted by squared magnitude. Orientation is taken modulo 180 degrees:
+    # an edge is the same edge whichever side is brighter.
+    strong = magnitude > mean_magnitude
+    angle = np.mod(np.arctan2(dy[strong], dx[strong]), np.pi)
     bins = np.minimum((angle * (ORIENTATION_BINS / np.pi)).astype(np.int64), ORIENTATION_BINS - 1)
-    # Weighted by squared magnitude so that edges, not the noise of flat areas, set it.
-    energy = (magnitude * magnitude).ravel()
-    orientation = np.bincount(bins.ravel(), energy, minlength=ORIENTATION_BINS)
+    energy = np.square(magnitude[strong])
+    orientation = np.bincount(bins, energy, minlength=ORIENTATION_BINS)
     gradient = np.concatenate(
         [
             _grid_means(magnitude) / mean_magnitude,

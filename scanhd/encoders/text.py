@@ -132,7 +132,9 @@ class MiniLMTextEncoder:
             ) from exc
         try:
             model = SentenceTransformer(str(self.model_dir), device="cpu")
-        except (OSError, ValueError, RuntimeError) as exc:
+        except Exception as exc:
+            # Loaders raise many types (safetensors, tokenizers, config errors); all of them
+            # mean the same here: this directory is not a usable model.
             raise EncoderUnavailableError(
                 f"{self.model_dir}: the MiniLM model does not load ({exc})"
             ) from exc
