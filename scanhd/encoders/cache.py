@@ -40,6 +40,8 @@ SHARD_ROWS = 2048  # embeddings per shard while computing: bounds the work a fai
 class EmbeddingCache:
     """Disk cache of one encoder's photo and instruction embeddings.
 
+    One instance serves one thread; any number of processes may share the directory.
+
     Args:
         root: cache directory; created if missing, shareable between encoders and processes.
         encoder: the encoder whose embeddings are cached and computed.
@@ -72,7 +74,7 @@ class EmbeddingCache:
                 [_decode(sources[digest], digest) for digest in batch]
             )
 
-        return self._embed(self._images, b"image", digests, compute, progress, batch_size, "photos")
+        return self._embed(self._images, "photo", digests, compute, progress, batch_size)
 
     def embed_texts(
         self, texts: Sequence[str], *, progress: bool = False, batch_size: int = 256
@@ -87,26 +89,23 @@ class EmbeddingCache:
         def compute(batch: list[bytes]) -> FloatArray:
             return self.encoder.encode_texts([sources[digest] for digest in batch])
 
-        return self._embed(
-            self._texts, b"text", digests, compute, progress, batch_size, "instructions"
-        )
+        return self._embed(self._texts, "instruction", digests, compute, progress, batch_size)
 
     def _embed(
         self,
         store: _ShardStore,
-        kind: bytes,
+        kind: str,
         digests: list[bytes],
         compute: Callable[[list[bytes]], FloatArray],
         progress: bool,
         batch_size: int,
-        unit: str,
     ) -> FloatArray:
         keys = [self._key(kind, digest) for digest in digests]
         missing = store.missing(keys)
         if missing:
             digest_of = dict(zip(keys, digests, strict=True))
             bar = tqdm(
-                total=len(missing), unit=unit[:-1], desc=f"embedding {unit}", disable=not progress
+                total=len(missing), unit=kind, desc=f"embedding {kind}s", disable=not progress
             )
             with bar, store.writer() as write:
                 for batch in _batches(missing, batch_size):
@@ -115,8 +114,8 @@ class EmbeddingCache:
                     bar.update(len(batch))
         return store.get(keys)
 
-    def _key(self, kind: bytes, digest: bytes) -> bytes:
-        return hashlib.sha256(self._fingerprint + b"\0" + kind + b"\0" + digest).digest()
+    def _key(self, kind: str, digest: bytes) -> bytes:
+        return hashlib.sha256(self._fingerprint + b"\0" + kind.encode() + b"\0" + digest).digest()
 
 
 def _batches(items: list[bytes], size: int) -> Iterator[list[bytes]]:

@@ -15,7 +15,8 @@ the room light, with four tools used throughout:
 - **Own statistics.** Thresholds are relative to the photo's own background or object median,
   never absolute grey levels, so a dim photo of a black part is not confused with a brightly
   lit photo of a grey one. Ratios stop at about 2x (0.75 in log of gamma-encoded values):
-  beyond that the camera clips bright light and the ratio depends on the room light.
+  beyond that the camera clips bright light and the ratio depends on the room light. The one
+  absolute level used is the camera's clipping point, which no room light moves.
 - **Soft counting.** Histograms spread each value over its two nearest bins and fractions use
   a short ramp instead of a hard threshold, so a few noisy pixels of a dim photo move a feature
   a little instead of switching it on.
@@ -23,8 +24,11 @@ the room light, with four tools used throughout:
 Statistics of reflectance are taken on a 3x3-smoothed copy, since dim photos are noisy and
 noise would otherwise read as texture; highlights are taken on the unsmoothed one because they
 are small. Pixels that differ from the background model in reflectance or chromaticity form
-the foreground (the object); when fewer than 3% do, the object looks like the background and
-a central window stands in for it.
+the foreground (the object). A cast shadow also differs, darker but with the table's colour;
+a side light makes long, deep ones that would read as a dark part, so table-coloured dark
+pixels are dropped when the rest is still most of the object. When fewer than 1.5% of the
+pixels differ, the object looks like the background and a central window stands in for it.
+Object statistics use the foreground's interior, since the outline mixes object and table.
 
 Feature blocks, in order (see :data:`FEATURE_NAMES`), each with the reason it is there:
 
@@ -34,23 +38,26 @@ Feature blocks, in order (see :data:`FEATURE_NAMES`), each with the reason it is
    (narrow), specular (bright tail) and mixed (bimodal, wide) apart.
 3. ``fg_abs``: histogram of object reflectance relative to the background: the albedo level
    of each part of the object.
-4. ``highlight``: fractions of object pixels well above the object's median and of sharp
-   peaks above their 9x9 neighbourhood, and how colourless the bright pixels are. Polished
-   metal and glass show small, sharp highlights in the colour of the light; a bright matte
-   patch is larger and keeps its own colour.
+4. ``highlight``: fractions of object pixels well above the object's median, above the
+   table and at the camera's clipping point, of sharp peaks above their 9x9 neighbourhood, and
+   how colourless the bright pixels are. Polished metal and glass mirror the room's lamps:
+   small, sharp, clipped highlights in the colour of the light; a bright matte patch is larger,
+   keeps its own colour, and the sheen of a black part stays below the table.
 5. ``dark``: fractions of object pixels far below the background and below the object's own
    median: low-albedo surfaces and the dark half of mixed ones.
 6. ``scene``: histogram and percentile spreads of the whole photo's reflectance once the
    illumination surface is removed: the dynamic range the scene itself has.
-7. ``contrast``: distribution of reflectance contrast within 8x8 blocks of the object. Mixed
-   surfaces have strong contrast at that scale, matte ones little.
-8. ``gradient``: gradient energy of log-luminance on a 4x4 grid and an orientation histogram,
-   both relative to the photo's own mean gradient, plus that mean on the object: where the
-   object's edges are and how they run (object identity, so its default surface), free of the
-   light level because log gradients ignore a multiplicative light.
-9. ``texture``: fine-scale (Laplacian) energy of log-luminance on the same grid relative to
-   its own mean, and its ratio to the gradient energy: dense texture (boards, knurling)
-   against smooth faces.
+7. ``contrast``: distribution of reflectance contrast within 8x8 blocks of the object, with
+   the share that pixel noise adds removed. Mixed surfaces have strong contrast at that
+   scale, matte ones little.
+8. ``gradient``: gradient energy of the smoothed reflectance on a 4x4 grid and an orientation
+   histogram of its strong edges, both relative to the photo's own mean gradient, plus that
+   mean on the object in log: where the object's edges are and how they run (object identity,
+   so its default surface). Gradients of log values ignore a multiplicative light, and the
+   illumination surface is already removed, so a side light's ramp adds none.
+9. ``texture``: fine-scale (Laplacian) energy of the smoothed reflectance on the same grid
+   relative to its own mean, and its ratio to the gradient energy: dense texture (boards,
+   knurling) against smooth faces.
 10. ``chroma``: chromaticity (r and g: channels divided by their sum, so free of intensity) of
     the object and the background and their distance, a saturation-weighted hue histogram of
     the object and global r and g histograms. Colour identifies boards, anodised and bare
@@ -74,7 +81,7 @@ F64 = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 # Part of the encoder fingerprint: bump it whenever any computation below changes.
-VERSION = "photometric-1"
+VERSION = "photometric-2"
 
 WIDTH, HEIGHT = 160, 120
 RING = 12  # outer pixels that model the background: 10% of each side
@@ -160,7 +167,7 @@ class PhotometricDescriptor:
     def describe(self, image: Image.Image) -> FloatArray:
         """One photo of any size -> ``(dim,)`` float32."""
         rgb = _downscale(image)
-        smooth_rgb = _box_mean(rgb, 1)
+        smooth_rgb = np.stack([_box_mean(plane, 1) for plane in rgb])
         luma = _luma(rgb)
         smooth_luma = _luma(smooth_rgb)
         # A noise floor relative to the photo's own level keeps the log of black pixels from
@@ -298,15 +305,19 @@ def _interior(foreground: BoolArray) -> BoolArray:
 
 
 def _box_mean(values: F64, radius: int) -> F64:
-    """Mean over a ``(2 radius + 1)`` square window on the last two axes, edges reflected."""
+    """``(H, W)`` -> mean over each ``(2 radius + 1)`` square window, edges reflected."""
     size = 2 * radius + 1
-    pad = [(0, 0)] * (values.ndim - 2) + [(radius, radius), (radius, radius)]
-    padded = np.pad(values, pad, mode="reflect")
-    height, width = values.shape[-2:]
-    # Separable: shifted copies summed along rows, then along columns.
-    rows = sum(padded[..., i : i + height, :] for i in range(1, size)) + padded[..., :height, :]
-    total = sum(rows[..., j : j + width] for j in range(1, size)) + rows[..., :width]
-    return np.asarray(total) / (size * size)
+    padded = np.pad(values, radius, mode="reflect")
+    height, width = values.shape
+    # Separable and in place: shifted rows summed, then shifted columns of that.
+    rows = padded[:height].copy()
+    for shift in range(1, size):
+        rows += padded[shift : shift + height]
+    total = rows[:, :width].copy()
+    for shift in range(1, size):
+        total += rows[:, shift : shift + width]
+    total /= size * size
+    return total
 
 
 def _quantiles(values: F64, levels: tuple[float, ...]) -> F64:
@@ -394,9 +405,9 @@ def _contrast(reflectance: F64, smooth: F64, foreground: BoolArray) -> F64:
     return np.concatenate([_soft_histogram(chosen, CONTRAST_BINS), [chosen.mean()]])
 
 
-def _structure(log_luma: F64, foreground: BoolArray) -> tuple[F64, F64]:
+def _structure(reflectance: F64, foreground: BoolArray) -> tuple[F64, F64]:
     """Blocks 8 and 9: gradient and texture energy on a grid, relative to their own means."""
-    dy, dx = (np.asarray(part, dtype=np.float64) for part in np.gradient(log_luma))
+    dy, dx = (np.asarray(part, dtype=np.float64) for part in np.gradient(reflectance))
     magnitude = np.hypot(dx, dy)
     mean_magnitude = float(magnitude.mean()) + 1e-6
     # Edges, not the noise of flat areas, set the orientations: only pixels above the mean
@@ -415,13 +426,13 @@ def _structure(log_luma: F64, foreground: BoolArray) -> tuple[F64, F64]:
         ]
     )
 
-    laplacian = np.zeros_like(log_luma)
+    laplacian = np.zeros_like(reflectance)
     laplacian[1:-1, 1:-1] = np.abs(
-        4 * log_luma[1:-1, 1:-1]
-        - log_luma[:-2, 1:-1]
-        - log_luma[2:, 1:-1]
-        - log_luma[1:-1, :-2]
-        - log_luma[1:-1, 2:]
+        4 * reflectance[1:-1, 1:-1]
+        - reflectance[:-2, 1:-1]
+        - reflectance[2:, 1:-1]
+        - reflectance[1:-1, :-2]
+        - reflectance[1:-1, 2:]
     )
     mean_laplacian = float(laplacian.mean()) + 1e-6
     texture = np.concatenate(
@@ -459,7 +470,8 @@ def _chroma(chroma: F64, rgb: F64, saturation: F64, foreground: BoolArray, bg_ch
             bg_chroma,
             [np.abs(fg_mean - bg_chroma).sum()],
             hues,
-            _soft_histogram(chroma[0].reshape(-1), CHROMA_BINS),
-            _soft_histogram(chroma[1].reshape(-1), CHROMA_BINS),
+            # Every other pixel of the smoothed chromaticity: the same histogram, half the cost.
+            _soft_histogram(chroma[0, ::2, ::2].reshape(-1), CHROMA_BINS),
+            _soft_histogram(chroma[1, ::2, ::2].reshape(-1), CHROMA_BINS),
         ]
     )
