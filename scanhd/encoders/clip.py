@@ -24,6 +24,7 @@ from PIL import Image
 from scanhd.encoders.base import FloatArray
 from scanhd.encoders.hashing import file_sha256
 from scanhd.encoders.offline import require_offline
+from scanhd.encoders.threads import torch_threads
 from scanhd.errors import EncoderUnavailableError
 
 SCHEMAS = ("hf-hub:", "local-dir:")
@@ -44,6 +45,8 @@ class ClipEncoder:
             stem then names the architecture.
         checkpoint_path: the local weights file.
         batch_size: photos or instructions per forward pass.
+        threads: torch threads while encoding (see :mod:`scanhd.encoders.threads`); ``None``
+            keeps the process setting.
 
     Raises :class:`EncoderUnavailableError` at construction when the checkpoint or the
     configuration does not exist or is malformed, and on first use when the weights do not
@@ -51,7 +54,12 @@ class ClipEncoder:
     """
 
     def __init__(
-        self, model_name: str, checkpoint_path: str | Path, *, batch_size: int = 32
+        self,
+        model_name: str,
+        checkpoint_path: str | Path,
+        *,
+        batch_size: int = 32,
+        threads: int | None = 1,
     ) -> None:
         if model_name.startswith(SCHEMAS):
             raise EncoderUnavailableError(
@@ -65,6 +73,7 @@ class ClipEncoder:
                 "downloaded; pretrained tags such as 'openai' are not accepted)"
             )
         self.batch_size = batch_size
+        self.threads = threads
         self.architecture, self._config = _resolve_config(model_name)
         self._lock = threading.Lock()
         self._model: Any = None
@@ -125,7 +134,7 @@ class ClipEncoder:
         import torch
 
         out = np.zeros((len(items), int(self._config["embed_dim"])), dtype=np.float32)
-        with self._lock, torch.no_grad():
+        with self._lock, torch.no_grad(), torch_threads(self.threads):
             model = self._load_locked()
             for start in range(0, len(items), self.batch_size):
                 batch = prepare(items[start : start + self.batch_size])

@@ -25,13 +25,21 @@ class LiteEncoder:
     Args:
         text_model_dir: a sentence-transformers directory; the bundled MiniLM by default.
         text_batch_size: instructions per forward pass.
+        text_threads: torch threads while embedding instructions; ``None`` keeps the process
+            setting.
     """
 
     def __init__(
-        self, *, text_model_dir: str | Path | None = None, text_batch_size: int = 64
+        self,
+        *,
+        text_model_dir: str | Path | None = None,
+        text_batch_size: int = 64,
+        text_threads: int | None = 1,
     ) -> None:
         self.descriptor = PhotometricDescriptor()
-        self.text = MiniLMTextEncoder(text_model_dir, batch_size=text_batch_size)
+        self.text = MiniLMTextEncoder(
+            text_model_dir, batch_size=text_batch_size, threads=text_threads
+        )
 
     @property
     def name(self) -> str:

@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from scanhd.encoders.hashing import file_sha256
 from scanhd.encoders.offline import require_offline
+from scanhd.encoders.threads import torch_threads
 from scanhd.errors import EncoderUnavailableError
 
 FloatArray = NDArray[np.float32]
@@ -64,14 +65,23 @@ class MiniLMTextEncoder:
     Args:
         model_dir: a sentence-transformers model directory; the bundled MiniLM by default.
         batch_size: sentences per forward pass.
+        threads: torch threads while encoding (see :mod:`scanhd.encoders.threads`); ``None``
+            keeps the process setting.
 
     Raises :class:`EncoderUnavailableError` at construction when the directory or its weights
     are missing, and on first use when the model does not load.
     """
 
-    def __init__(self, model_dir: str | Path | None = None, *, batch_size: int = 64) -> None:
+    def __init__(
+        self,
+        model_dir: str | Path | None = None,
+        *,
+        batch_size: int = 64,
+        threads: int | None = 1,
+    ) -> None:
         self.model_dir = Path(model_dir) if model_dir is not None else bundled_model_dir()
         self.batch_size = batch_size
+        self.threads = threads
         self._weights = self.model_dir / WEIGHTS_FILE
         if not self._weights.is_file():
             raise EncoderUnavailableError(
@@ -109,7 +119,7 @@ class MiniLMTextEncoder:
             return np.zeros((0, MINILM_DIM), dtype=np.float32)
         # One lock for loading and encoding: a fast tokenizer must not be used by two threads
         # at once, and a CPU forward pass already uses every core.
-        with self._lock:
+        with self._lock, torch_threads(self.threads):
             model = self._load_locked()
             embeddings = model.encode(
                 list(texts),

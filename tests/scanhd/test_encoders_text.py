@@ -173,3 +173,14 @@ def test_factory_refuses_unknown_names_and_misplaced_clip_options() -> None:
         build_encoder("lite", clip_checkpoint="weights.pt")
     with pytest.raises(EncoderUnavailableError, match="checkpoint"):
         build_encoder("clip")
+
+
+def test_encoding_restores_the_process_thread_setting(minilm: MiniLMTextEncoder) -> None:
+    import torch
+
+    before = torch.get_num_threads()
+    single = minilm.encode([GAUGE])
+    assert torch.get_num_threads() == before
+    unpinned = MiniLMTextEncoder(threads=None)
+    np.testing.assert_allclose(unpinned.encode([GAUGE]), single, atol=1e-6)
+    assert torch.get_num_threads() == before
