@@ -12,25 +12,31 @@ import os
 import sys
 import tempfile
 from collections.abc import Sequence
+from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from PIL import Image
 
 from flywheel.synth.world import generate_world
 from scanhd import artifact
+from scanhd.baselines import Features
 from scanhd.dataset import read_dataset
 from scanhd.encoders import build_encoder
 from scanhd.encoders.base import Encoder
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.errors import DatasetError, ScanHDError
+from scanhd.evaluation import EvaluationConfig, build_report, evaluate, write_report
 from scanhd.hd.encoding import BINDINGS
 from scanhd.images import read_image
 from scanhd.profile import DEFAULT_PROFILE, load_profile
-from scanhd.training import TrainingConfig, train
+from scanhd.training import TrainingConfig, embed_dataset, train
 from scanhd.validation import check_instruction
 
 DEFAULT_DATA_DIR = "var"
+QUICK_EVALUATION = EvaluationConfig(
+    training=TrainingConfig(dim=2048, epochs=5), fractions=(0.5, 1.0)
+)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -74,6 +80,18 @@ def _parser() -> argparse.ArgumentParser:
     training.add_argument("--quiet", action="store_true", help="no progress bars")
     training.set_defaults(handler=_train)
 
+    evaluation = commands.add_parser("evaluate", help="the paper's protocol, with baselines")
+    evaluation.add_argument("--out", required=True, type=Path, help="report directory to write")
+    evaluation.add_argument("--data", type=Path, help="data directory (default: the default world)")
+    evaluation.add_argument("--seeds", type=int, default=3, help="seeds to average over")
+    evaluation.add_argument(
+        "--quick", action="store_true", help="small world, small D, short curve: for tests"
+    )
+    evaluation.add_argument("--profile", default=DEFAULT_PROFILE, help="profile name or JSON file")
+    _add_encoder_options(evaluation)
+    evaluation.add_argument("--quiet", action="store_true", help="no progress bars")
+    evaluation.set_defaults(handler=_evaluate)
+
     recommend = commands.add_parser("recommend", help="recommend parameters with a model")
     recommend.add_argument("--model", required=True, type=Path)
     target = recommend.add_mutually_exclusive_group(required=True)
@@ -116,7 +134,9 @@ def _train(arguments: argparse.Namespace) -> None:
     data = arguments.data or default_world(arguments.data_dir)
     dataset = read_dataset(data, profile)
     encoder = build_encoder(
-        arguments.encoder, clip_model=arguments.clip_model, clip_checkpoint=arguments.clip_checkpoint
+        arguments.encoder,
+        clip_model=arguments.clip_model,
+        clip_checkpoint=arguments.clip_checkpoint,
     )
     config = TrainingConfig(
         dim=arguments.dim,
@@ -145,13 +165,55 @@ def _train(arguments: argparse.Namespace) -> None:
     )
 
 
-def default_world(data_dir: Path) -> Path:
-    """The default world under ``data_dir``, generated on first use."""
-    world = data_dir / "world" / "default"
+def default_world(data_dir: Path, size: Literal["default", "small"] = "default") -> Path:
+    """The default world (or its small size) under ``data_dir``, generated on first use."""
+    world = data_dir / "world" / size
     if not (world / "manifest.jsonl").is_file():
-        print(f"generating the default world in {world}", file=sys.stderr)
-        generate_world(world, seed=0, size="default", overwrite=world.exists())
+        print(f"generating the {size} default world in {world}", file=sys.stderr)
+        generate_world(world, seed=0, size=size, overwrite=world.exists())
     return world
+
+
+def _evaluate(arguments: argparse.Namespace) -> None:
+    if arguments.seeds < 1:
+        raise DatasetError("--seeds", "must be at least 1")
+    profile = load_profile(arguments.profile)
+    data = arguments.data or default_world(
+        arguments.data_dir, "small" if arguments.quick else "default"
+    )
+    dataset = read_dataset(data, profile)
+    encoder = build_encoder(
+        arguments.encoder,
+        clip_model=arguments.clip_model,
+        clip_checkpoint=arguments.clip_checkpoint,
+    )
+    cache = EmbeddingCache(arguments.data_dir / "embeddings", encoder)
+    images, texts = embed_dataset(dataset, cache, progress=not arguments.quiet)
+    features = Features(images, texts, tuple(dataset.column("instruction")))
+    config = QUICK_EVALUATION if arguments.quick else EvaluationConfig()
+    config = replace(config, seeds=arguments.seeds)
+    raw = evaluate(dataset, features, profile, config, progress=not arguments.quiet)
+    context = {
+        "data": {
+            "directory": str(data),
+            "samples": len(dataset),
+            "keys": len(set(dataset.column("key"))),
+            "content_hash": dataset.content_hash,
+        },
+        "encoder": encoder.name,
+        "encoder_fingerprint": encoder.fingerprint(),
+        "seeds": config.seeds,
+        "dim": config.training.dim,
+        "default_binding": config.training.binding,
+        "training": asdict(config.training),
+    }
+    report = build_report(raw, profile, context)
+    write_report(arguments.out, report, profile)
+    row = report["splits"]["row"]
+    print(f"report: {arguments.out / 'report.md'}")
+    for method in ("scanhd", "early_fusion", "rule_lookup"):
+        if method in row:
+            print(f"  row split, {method}: average Exact {row[method]['average']['exact'][0]:.1f}%")
 
 
 def _recommend(arguments: argparse.Namespace) -> None:

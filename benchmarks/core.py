@@ -101,8 +101,12 @@ def bench_world(dataset: Dataset, data_dir: Path, encoder: LiteEncoder) -> None:
     result = train(dataset, profile, encoder, cache, TrainingConfig(), progress=False)
     train_s = time.perf_counter() - start
     print(f"default world ({len(dataset)} samples)")
-    _row("embedding with the lite encoder (this run)", embed_s, "s",
-         "target <= 300 s (0 if already cached)")
+    _row(
+        "embedding with the lite encoder (this run)",
+        embed_s,
+        "s",
+        "target <= 300 s (0 if already cached)",
+    )
     _row("reading cached embeddings", cached_s, "s", "")
     _row("training from cached embeddings", train_s, "s", "target <= 60 s")
     _row("validation average Exact", result.metrics["validation"]["average"]["exact"], "%", "")

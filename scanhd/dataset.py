@@ -43,7 +43,17 @@ FIELDS = (
     "key",
 )
 SLOT_FIELDS = ("task", "coverage", "target", "detail")
-_TEXT_FIELDS = ("id", "image", "object", "category", "surface", "position", "rotation", "lighting", "key")
+_TEXT_FIELDS = (
+    "id",
+    "image",
+    "object",
+    "category",
+    "surface",
+    "position",
+    "rotation",
+    "lighting",
+    "key",
+)
 
 
 @dataclass(frozen=True)

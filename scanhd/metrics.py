@@ -32,7 +32,10 @@ def parameter_metrics(
         right = truth[:, k] == predicted[:, k]
         near = np.abs(truth[:, k] - predicted[:, k]) <= 1
         f1 = f1_score(
-            truth[:, k], predicted[:, k], labels=list(range(len(spec.levels))), average="macro",
+            truth[:, k],
+            predicted[:, k],
+            labels=list(range(len(spec.levels))),
+            average="macro",
             zero_division=0,
         )
         result[spec.name] = {

@@ -163,7 +163,9 @@ def parse_profile(text: str, source: str) -> SensorProfile:
     try:
         raw = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ProfileError(source, "(file)", f"not valid JSON: {exc.msg} at line {exc.lineno}") from exc
+        raise ProfileError(
+            source, "(file)", f"not valid JSON: {exc.msg} at line {exc.lineno}"
+        ) from exc
     reader = _Reader(source)
     top = reader.mapping(raw, "(top level)")
     name = reader.string(top, "name")

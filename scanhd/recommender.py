@@ -216,7 +216,9 @@ class ScanHDRecommender:
                 review = review or margin < float(self.review_thresholds_[k])
                 choices[spec.name] = ParameterChoice(
                     value=spec.levels[int(values.argmax())],
-                    scores={key: round(float(v), 6) for key, v in zip(spec.keys, values, strict=True)},
+                    scores={
+                        key: round(float(v), 6) for key, v in zip(spec.keys, values, strict=True)
+                    },
                     margin=round(margin, 6),
                 )
             results.append(Recommendation(choices, review))
@@ -241,7 +243,11 @@ class ScanHDRecommender:
         """Restore the arrays returned by :meth:`state`."""
         self.encoder_ = BindingEncoder(self.dim, self.binding, self.seed, self.modalities)
         self.encoder_.load_state(
-            {key.removeprefix("encoder."): v for key, v in arrays.items() if key.startswith("encoder.")}
+            {
+                key.removeprefix("encoder."): v
+                for key, v in arrays.items()
+                if key.startswith("encoder.")
+            }
         )
         self.memories_ = []
         for k, spec in enumerate(self.profile.parameters):

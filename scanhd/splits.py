@@ -57,9 +57,7 @@ def factor_split(
     return train, test
 
 
-def subsample_keys(
-    keys: Sequence[str], indices: IntArray, fraction: float, seed: int
-) -> IntArray:
+def subsample_keys(keys: Sequence[str], indices: IntArray, fraction: float, seed: int) -> IntArray:
     """The rows of ``indices`` belonging to a random ``fraction`` of their keys (at least one)."""
     if not 0 < fraction <= 1:
         raise ValueError("fraction must lie in (0, 1]")

@@ -94,7 +94,7 @@ def train(
     final.review_thresholds_ = thresholds
     metrics = {
         "validation": validation,
-        "validation_samples": int(len(validation_rows)),
+        "validation_samples": len(validation_rows),
         "review_thresholds": dict(zip(profile.names, map(float, thresholds), strict=True)),
         "config": asdict(config),
         "encoder": encoder.name,

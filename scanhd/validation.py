@@ -20,7 +20,8 @@ def check_instruction(value: object) -> str:
         raise InstructionError("the instruction is empty")
     if len(text) > MAX_INSTRUCTION_CHARS:
         raise InstructionError(
-            f"the instruction has {len(text)} characters; at most {MAX_INSTRUCTION_CHARS} are allowed"
+            f"the instruction has {len(text)} characters; "
+            f"at most {MAX_INSTRUCTION_CHARS} are allowed"
         )
     if not any(character.isalpha() for character in text):
         raise InstructionError("the instruction has no letter in it")

@@ -87,7 +87,8 @@ class BindingEncoder:
         if self.modalities == "text":
             return np.zeros((image_embeddings.shape[0], self.dim), dtype=np.float32)
         standard = (image_embeddings.astype(np.float32) - self.image_mean_) * self.image_scale_
-        return standard @ self._image_matrix
+        projected: FloatArray = (standard @ self._image_matrix).astype(np.float32, copy=False)
+        return projected
 
     def project_texts(self, text_embeddings: FloatArray) -> FloatArray:
         """``(n, d_t)`` -> ``(n, D)`` real pre-sign projection of the instructions."""
@@ -95,7 +96,8 @@ class BindingEncoder:
         if self.modalities == "image":
             return np.zeros((text_embeddings.shape[0], self.dim), dtype=np.float32)
         standard = (text_embeddings.astype(np.float32) - self.text_mean_) * self.text_scale_
-        return standard @ self._text_matrix
+        projected: FloatArray = (standard @ self._text_matrix).astype(np.float32, copy=False)
+        return projected
 
     def combine(self, image_part: FloatArray, text_part: FloatArray) -> FloatArray:
         """Bind two ``(n, D)`` projections into ``(n, D)`` bipolar hypervectors."""
@@ -106,7 +108,9 @@ class BindingEncoder:
         if self.binding == "hadamard":
             return bound
         half = self.dim // 2
-        return np.concatenate([sign(image_part[:, :half] + text_part[:, :half]), bound[:, half:]], 1)
+        return np.concatenate(
+            [sign(image_part[:, :half] + text_part[:, :half]), bound[:, half:]], 1
+        )
 
     def state(self) -> dict[str, np.ndarray]:
         """Learned arrays, for saving."""

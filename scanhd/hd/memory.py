@@ -102,7 +102,10 @@ class AssociativeMemory:
         return errors
 
     def unlearn(self, hypervectors: FloatArray, labels: IntArray, weights: FloatArray) -> None:
-        """Subtract contributions recorded by :meth:`partial_fit`: ``(n, D)``, ``(n,)``, ``(n,)``."""
+        """Subtract contributions recorded by :meth:`partial_fit`.
+
+        ``hypervectors`` ``(n, D)``, ``labels`` ``(n,)``, ``weights`` ``(n,)``.
+        """
         self._check_fitted()
         labels = self._check_labels(labels, hypervectors)
         np.add.at(self.prototypes_, labels, -weights[:, None] * hypervectors)
@@ -114,7 +117,8 @@ class AssociativeMemory:
 
     def predict(self, hypervectors: FloatArray) -> IntArray:
         """Most similar class per sample: ``(n, D)`` -> ``(n,)``."""
-        return self.scores(hypervectors).argmax(axis=1).astype(np.int64)
+        predicted: IntArray = self.scores(hypervectors).argmax(axis=1).astype(np.int64)
+        return predicted
 
     def _reset(self, dim: int) -> None:
         self.classes_ = np.arange(self.n_classes, dtype=np.int64)

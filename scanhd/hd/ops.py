@@ -45,4 +45,5 @@ def cosine_similarity(queries: FloatArray, prototypes: FloatArray) -> FloatArray
     prototype_norms = np.linalg.norm(prototypes, axis=1)
     dots = queries @ prototypes.T
     denominator = np.maximum(query_norms * prototype_norms[None, :], np.float32(1e-12))
-    return (dots / denominator).astype(np.float32, copy=False)
+    similarity: FloatArray = (dots / denominator).astype(np.float32, copy=False)
+    return similarity

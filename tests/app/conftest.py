@@ -18,11 +18,25 @@ def data_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def small_model(small_world: Path, data_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def small_model(
+    small_world: Path, data_dir: Path, tmp_path_factory: pytest.TempPathFactory
+) -> Path:
     model = tmp_path_factory.mktemp("models") / "small.scanhd"
-    status = main([
-        "train", "--data", str(small_world), "--out", str(model), "--dim", "4096",
-        "--epochs", "10", "--data-dir", str(data_dir), "--quiet",
-    ])
+    status = main(
+        [
+            "train",
+            "--data",
+            str(small_world),
+            "--out",
+            str(model),
+            "--dim",
+            "4096",
+            "--epochs",
+            "10",
+            "--data-dir",
+            str(data_dir),
+            "--quiet",
+        ]
+    )
     assert status == 0
     return model

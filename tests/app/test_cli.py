@@ -27,10 +27,17 @@ def test_recommend_prints_the_recommendation_json(
     small_model: Path, small_world: Path, data_dir: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     line = _manifest(small_world)[0]
-    status = main([
-        "recommend", "--model", str(small_model), "--image", str(small_world / str(line["image"])),
-        "--instruction", str(line["instruction"]),
-    ])
+    status = main(
+        [
+            "recommend",
+            "--model",
+            str(small_model),
+            "--image",
+            str(small_world / str(line["image"])),
+            "--instruction",
+            str(line["instruction"]),
+        ]
+    )
     assert status == 0
     document = json.loads(capsys.readouterr().out)
     assert document["model_version"] == artifact.load(small_model).version
@@ -48,21 +55,50 @@ def test_batch_answers_every_request_in_order(
 ) -> None:
     lines = _manifest(small_world)[:6]
     requests = tmp_path / "requests.jsonl"
-    requests.write_text("".join(
-        json.dumps({"image": str(small_world / str(r["image"])), "instruction": r["instruction"]})
-        + "\n" for r in lines
-    ))
+    requests.write_text(
+        "".join(
+            json.dumps(
+                {"image": str(small_world / str(r["image"])), "instruction": r["instruction"]}
+            )
+            + "\n"
+            for r in lines
+        )
+    )
     out = tmp_path / "answers.jsonl"
-    assert main(["recommend", "--model", str(small_model), "--batch", str(requests),
-                 "--output", str(out)]) == 0
+    assert (
+        main(
+            [
+                "recommend",
+                "--model",
+                str(small_model),
+                "--batch",
+                str(requests),
+                "--output",
+                str(out),
+            ]
+        )
+        == 0
+    )
     answers = [json.loads(line) for line in out.read_text().splitlines()]
     assert len(answers) == 6
     # Each answer matches a single-request answer for the same input.
     single = tmp_path / "one.jsonl"
     single.write_text(requests.read_text().splitlines()[3] + "\n")
     one_out = tmp_path / "one_out.jsonl"
-    assert main(["recommend", "--model", str(small_model), "--batch", str(single),
-                 "--output", str(one_out)]) == 0
+    assert (
+        main(
+            [
+                "recommend",
+                "--model",
+                str(small_model),
+                "--batch",
+                str(single),
+                "--output",
+                str(one_out),
+            ]
+        )
+        == 0
+    )
     assert json.loads(one_out.read_text()) == answers[3]
 
 
@@ -72,12 +108,26 @@ def test_bad_batch_line_names_line_and_field_and_writes_nothing(
     image = str(small_world / str(_manifest(small_world)[0]["image"]))
     requests = tmp_path / "requests.jsonl"
     requests.write_text(
-        json.dumps({"image": image, "instruction": "outline it"}) + "\n"
-        + json.dumps({"image": image, "instruction": "   "}) + "\n"
+        json.dumps({"image": image, "instruction": "outline it"})
+        + "\n"
+        + json.dumps({"image": image, "instruction": "   "})
+        + "\n"
     )
     out = tmp_path / "answers.jsonl"
-    assert main(["recommend", "--model", str(small_model), "--batch", str(requests),
-                 "--output", str(out)]) == 1
+    assert (
+        main(
+            [
+                "recommend",
+                "--model",
+                str(small_model),
+                "--batch",
+                str(requests),
+                "--output",
+                str(out),
+            ]
+        )
+        == 1
+    )
     error = capsys.readouterr().err
     assert "requests.jsonl, line 2: field 'instruction': the instruction is empty" in error
     assert not out.exists()
@@ -88,8 +138,20 @@ def test_corrupt_photo_is_a_clear_error(
 ) -> None:
     broken = tmp_path / "broken.jpg"
     broken.write_bytes(b"\xff\xd8\xff\xe0 truncated")
-    assert main(["recommend", "--model", str(small_model), "--image", str(broken),
-                 "--instruction", "scan the whole thing"]) == 1
+    assert (
+        main(
+            [
+                "recommend",
+                "--model",
+                str(small_model),
+                "--image",
+                str(broken),
+                "--instruction",
+                "scan the whole thing",
+            ]
+        )
+        == 1
+    )
     assert f"{broken}" in capsys.readouterr().err
 
 
@@ -105,8 +167,21 @@ def test_bad_manifest_fails_training_and_leaves_no_model(
     lines[4] = json.dumps(record)
     (bad / "manifest.jsonl").write_text("\n".join(lines) + "\n")
     model = tmp_path / "model.scanhd"
-    assert main(["train", "--data", str(bad), "--out", str(model), "--data-dir", str(data_dir),
-                 "--quiet"]) == 1
+    assert (
+        main(
+            [
+                "train",
+                "--data",
+                str(bad),
+                "--out",
+                str(model),
+                "--data-dir",
+                str(data_dir),
+                "--quiet",
+            ]
+        )
+        == 1
+    )
     error = capsys.readouterr().err
     assert "manifest.jsonl, line 5: field 'parameters.exposure_time'" in error
     assert "480 us is not a level" in error

@@ -13,22 +13,30 @@ from .conftest import Embeddings
 
 
 @pytest.fixture(scope="module")
-def saved(tmp_path_factory: pytest.TempPathFactory, profile: SensorProfile,
-          train_set: Embeddings) -> tuple[Path, ScanHDRecommender]:
+def saved(
+    tmp_path_factory: pytest.TempPathFactory, profile: SensorProfile, train_set: Embeddings
+) -> tuple[Path, ScanHDRecommender]:
     model = ScanHDRecommender(profile, dim=1024, binding="both", seed=11, epochs=3).fit(
         train_set.images, train_set.texts, train_set.targets
     )
     manifest = artifact.build_manifest(
-        model, encoder_name="lite", encoder_fingerprint="enc-a", image_dim=40, text_dim=64,
-        data_hash="d" * 64, samples=len(train_set.targets), metrics={"validation": {"x": 1}},
+        model,
+        encoder_name="lite",
+        encoder_fingerprint="enc-a",
+        image_dim=40,
+        text_dim=64,
+        data_hash="d" * 64,
+        samples=len(train_set.targets),
+        metrics={"validation": {"x": 1}},
     )
     path = tmp_path_factory.mktemp("models") / "model.scanhd"
     artifact.save(path, model, manifest)
     return path, model
 
 
-def test_round_trip_predicts_identically(saved: tuple[Path, ScanHDRecommender],
-                                         test_set: Embeddings) -> None:
+def test_round_trip_predicts_identically(
+    saved: tuple[Path, ScanHDRecommender], test_set: Embeddings
+) -> None:
     path, model = saved
     loaded = artifact.load(path, encoder_fingerprint="enc-a")
     assert loaded.recommender.hyperparameters() == model.hyperparameters()
@@ -61,8 +69,9 @@ def test_another_encoder_is_refused(saved: tuple[Path, ScanHDRecommender]) -> No
         artifact.load(saved[0], encoder_fingerprint="enc-b")
 
 
-def test_corrupt_and_truncated_files_are_refused(saved: tuple[Path, ScanHDRecommender],
-                                                 tmp_path: Path) -> None:
+def test_corrupt_and_truncated_files_are_refused(
+    saved: tuple[Path, ScanHDRecommender], tmp_path: Path
+) -> None:
     data = saved[0].read_bytes()
     with pytest.raises(ArtifactError, match="not a readable model artifact"):
         artifact.load(data[: len(data) // 2])
@@ -90,8 +99,9 @@ def test_other_profile_levels_are_refused(saved: tuple[Path, ScanHDRecommender])
         artifact.load(saved[0], profile=other)
 
 
-def test_save_is_atomic(saved: tuple[Path, ScanHDRecommender], tmp_path: Path,
-                        monkeypatch: pytest.MonkeyPatch) -> None:
+def test_save_is_atomic(
+    saved: tuple[Path, ScanHDRecommender], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     path, model = saved
     manifest = artifact.load(path).manifest
     target = tmp_path / "out.scanhd"

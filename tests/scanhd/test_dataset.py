@@ -22,8 +22,12 @@ def _line(index: int, **changes: Any) -> dict[str, Any]:
             "cmos_dynamic_range": 9,
             "light_intensity": "normal",
         },
-        "slots": {"task": "local_detail", "coverage": "local", "target": "solder joints",
-                  "detail": "fine"},
+        "slots": {
+            "task": "local_detail",
+            "coverage": "local",
+            "target": "solder joints",
+            "detail": "fine",
+        },
         "object": "pcb_green",
         "category": "pcb",
         "surface": "mixed",
@@ -46,8 +50,10 @@ def _write(root: Path, lines: list[Any]) -> Path:
 
 
 def test_reads_samples_with_targets_and_hash(tmp_path: Path, profile: SensorProfile) -> None:
-    root = _write(tmp_path, [_line(0), _line(1, parameters={**_line(1)["parameters"],
-                                                             "sampling_frequency": 100})])
+    root = _write(
+        tmp_path,
+        [_line(0), _line(1, parameters={**_line(1)["parameters"], "sampling_frequency": 100})],
+    )
     dataset = read_dataset(root, profile)
     assert len(dataset) == 2
     assert dataset.targets.tolist() == [[2, 2, 1, 2, 1], [0, 2, 1, 2, 1]]
@@ -62,13 +68,20 @@ def test_reads_samples_with_targets_and_hash(tmp_path: Path, profile: SensorProf
     [
         ("{not json", "line 2: not valid JSON"),
         ("[1, 2]", "line 2: a line must be a JSON object"),
-        ({k: v for k, v in _line(1).items() if k != "lighting"}, "line 2: field 'lighting': missing"),
+        (
+            {k: v for k, v in _line(1).items() if k != "lighting"},
+            "line 2: field 'lighting': missing",
+        ),
         (_line(1, colour="red"), "line 2: field 'colour': not a field"),
         (_line(1, instruction="   "), "line 2: field 'instruction': the instruction is empty"),
-        (_line(1, parameters={**_line(1)["parameters"], "exposure_time": 480}),
-         "line 2: field 'parameters.exposure_time': exposure_time: 480 us is not a level"),
-        (_line(1, slots={"task": "metrology", "coverage": "local", "target": "x"}),
-         "line 2: field 'slots.detail'"),
+        (
+            _line(1, parameters={**_line(1)["parameters"], "exposure_time": 480}),
+            "line 2: field 'parameters.exposure_time': exposure_time: 480 us is not a level",
+        ),
+        (
+            _line(1, slots={"task": "metrology", "coverage": "local", "target": "x"}),
+            "line 2: field 'slots.detail'",
+        ),
         (_line(1, image="images/absent.png"), "line 2: field 'image': no such file"),
         (_line(1, image="../outside.png"), "line 2: field 'image': must stay inside"),
         (_line(1, id="s0"), "line 2: field 'id': duplicate id, first on line 1"),
@@ -88,7 +101,7 @@ def test_bad_lines_name_file_line_and_field(
 def test_missing_manifest_and_directory(tmp_path: Path, profile: SensorProfile) -> None:
     with pytest.raises(DatasetError, match="no such data directory"):
         read_dataset(tmp_path / "absent", profile)
-    with pytest.raises(DatasetError, match="missing: a data directory needs a manifest.jsonl"):
+    with pytest.raises(DatasetError, match=r"missing: a data directory needs a manifest\.jsonl"):
         read_dataset(tmp_path, profile)
     (tmp_path / "manifest.jsonl").write_text("\n\n")
     with pytest.raises(DatasetError, match="has no samples"):

@@ -74,7 +74,7 @@ def test_refuses_unfitted_and_bad_labels() -> None:
     memory = AssociativeMemory(3)
     with pytest.raises(NotFittedError, match="not trained"):
         memory.predict(np.ones((1, 8), dtype=np.float32))
-    with pytest.raises(ValueError, match="labels must lie in 0..2"):
+    with pytest.raises(ValueError, match=r"labels must lie in 0\.\.2"):
         memory.fit(np.ones((2, 8), dtype=np.float32), np.array([0, 3]))
     with pytest.raises(ValueError, match="expected 2 labels"):
         memory.fit(np.ones((2, 8), dtype=np.float32), np.array([0]))

@@ -88,8 +88,11 @@ def load_profile_path() -> Path:
 
 def test_exposure_limit_and_forbidden_combinations_of_a_plant_profile() -> None:
     text = _profile_text(
-        exposure_limit={"exposure": "exposure_time", "frequency": "sampling_frequency",
-                        "duty_margin": 0.2},
+        exposure_limit={
+            "exposure": "exposure_time",
+            "frequency": "sampling_frequency",
+            "duty_margin": 0.2,
+        },
         forbidden=[{"light_intensity": "high", "exposure_time": 240}],
     )
     profile = parse_profile(text, "plant.json")
@@ -111,8 +114,13 @@ def test_exposure_limit_and_forbidden_combinations_of_a_plant_profile() -> None:
         ({"parameters": [{"name": "x", "levels": [1, 2], "win1": "yes"}]}, "parameters[0].win1"),
         ({"forbidden": [{"exposure_time": 480}]}, "forbidden[0].exposure_time"),
         (
-            {"exposure_limit": {"exposure": "light_intensity", "frequency": "sampling_frequency",
-                                "duty_margin": 0.9}},
+            {
+                "exposure_limit": {
+                    "exposure": "light_intensity",
+                    "frequency": "sampling_frequency",
+                    "duty_margin": 0.9,
+                }
+            },
             "exposure_limit.exposure",
         ),
     ],
@@ -131,7 +139,7 @@ def test_profile_file_on_disk_and_bad_json(tmp_path: Path) -> None:
     assert load_profile(good).name == "mine"
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
-    with pytest.raises(ProfileError, match="bad.json.*not valid JSON"):
+    with pytest.raises(ProfileError, match=r"bad\.json.*not valid JSON"):
         load_profile(bad)
     with pytest.raises(ProfileError, match="no bundled profile"):
         load_profile("no-such-sensor")

@@ -92,7 +92,9 @@ def test_partial_fit_from_scratch_then_more(
     profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
 ) -> None:
     model = ScanHDRecommender(profile, dim=4096)
-    weights = model.partial_fit(train_set.images[:700], train_set.texts[:700], train_set.targets[:700])
+    weights = model.partial_fit(
+        train_set.images[:700], train_set.texts[:700], train_set.targets[:700]
+    )
     assert weights.shape == (700, 5)
     first = (model.predict(test_set.images, test_set.texts) == test_set.targets).mean()
     model.partial_fit(train_set.images[700:], train_set.texts[700:], train_set.targets[700:])

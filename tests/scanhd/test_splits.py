@@ -1,6 +1,5 @@
-import pytest
-
 import numpy as np
+import pytest
 
 from scanhd.splits import factor_split, key_split, subsample_keys
 

@@ -12,8 +12,13 @@ def test_instruction_is_stripped_and_kept() -> None:
 
 @pytest.mark.parametrize(
     ("value", "fragment"),
-    [("", "empty"), ("   \t", "empty"), ("12345 !!", "no letter"), ("x" * 1001, "at most 1000"),
-     (42, "must be text")],
+    [
+        ("", "empty"),
+        ("   \t", "empty"),
+        ("12345 !!", "no letter"),
+        ("x" * 1001, "at most 1000"),
+        (42, "must be text"),
+    ],
 )
 def test_bad_instructions_are_refused(value: object, fragment: str) -> None:
     with pytest.raises(InstructionError, match=fragment):

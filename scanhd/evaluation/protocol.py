@@ -1,0 +1,204 @@
+"""The paper's evaluation protocol, run for every method on the same embeddings and splits.
+
+Splits (all keep the views of a key on one side):
+
+- ``row``: a random share of the keys is the test side;
+- ``position``, ``rotation``, ``lighting``: unseen keys under an unseen level of that factor,
+  the held-out level rotating with the seed (:func:`scanhd.splits.factor_split`).
+
+Over every seed it measures each method's metrics, training time and inference time per query;
+on the row split also the data-efficiency curve (a share of the training keys) and ScanHD's
+per-object accuracy; and it compares the binding forms on a validation split carved out of the
+training keys, so that choosing among them never looks at a test side.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from scanhd.baselines import Features
+from scanhd.dataset import MANIFEST, Dataset
+from scanhd.errors import DatasetError
+from scanhd.evaluation.methods import METHODS, build_method
+from scanhd.hd.encoding import BINDINGS
+from scanhd.metrics import parameter_metrics
+from scanhd.profile import SensorProfile
+from scanhd.recommender import IntArray
+from scanhd.splits import factor_split, key_split, subsample_keys
+from scanhd.training import TrainingConfig
+
+SPLITS = ("row", "position", "rotation", "lighting")
+CURVE_METHODS = ("scanhd", "early_fusion", "late_fusion", "text_lr", "obs_only", "rule_lookup")
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
+    """What one evaluation run measures."""
+
+    seeds: int = 3
+    test_share: float = 0.2
+    validation_share: float = 0.2
+    training: TrainingConfig = field(default_factory=TrainingConfig)
+    methods: tuple[str, ...] = METHODS
+    fractions: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
+    curve_methods: tuple[str, ...] = CURVE_METHODS
+
+
+@dataclass(frozen=True)
+class Run:
+    """One method fitted on one split side and scored on the other."""
+
+    metrics: dict[str, dict[str, Any]]
+    train_s: float
+    infer_ms: float
+    predictions: IntArray
+
+
+def split_rows(
+    dataset: Dataset, split: str, seed: int, test_share: float
+) -> tuple[IntArray, IntArray]:
+    """``(train_rows, test_rows)`` of one split and seed; refuses a split with an empty side."""
+    keys = dataset.column("key")
+    source = str(dataset.root / MANIFEST)
+    if len(set(keys)) < 2:
+        raise DatasetError(source, "every split needs at least two distinct keys")
+    if split == "row":
+        return key_split(keys, test_share, seed)
+    factor = dataset.column(split)
+    levels = sorted(set(factor))
+    if len(levels) < 2:
+        raise DatasetError(
+            source,
+            f"the {split} split needs two or more {split} values; every sample has "
+            f"{split} '{levels[0]}', so the training side would be empty",
+        )
+    held_out = levels[seed % len(levels)]
+    train, test = factor_split(keys, factor, held_out, test_share, seed)
+    for side, rows in (("training", train), ("test", test)):
+        if len(rows) == 0:
+            raise DatasetError(
+                source, f"the {split} split holding out '{held_out}' leaves the {side} side empty"
+            )
+    return train, test
+
+
+def evaluate(
+    dataset: Dataset,
+    features: Features,
+    profile: SensorProfile,
+    config: EvaluationConfig,
+    *,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run the whole protocol and return the raw report (see :mod:`scanhd.evaluation.report`)."""
+    plan = list(_plan(config))
+    bar = tqdm(total=len(plan), desc="evaluate", unit="fit", disable=not progress)
+    splits: dict[str, dict[str, list[Run]]] = defaultdict(lambda: defaultdict(list))
+    curve: dict[str, dict[str, list[Run]]] = defaultdict(lambda: defaultdict(list))
+    bindings: dict[str, list[Run]] = defaultdict(list)
+    objects, keys = dataset.column("object"), dataset.column("key")
+    per_object: dict[str, list[IntArray]] = defaultdict(list)
+    sides = {
+        (split, seed): split_rows(dataset, split, seed, config.test_share)
+        for split in SPLITS
+        for seed in range(config.seeds)
+    }
+    for kind, split, seed, method, detail in plan:
+        bar.set_postfix_str(f"{kind} {split} seed {seed} {method} {detail}".strip())
+        train, test = sides[(split, seed)]
+        training = config.training
+        if kind == "curve":
+            train = subsample_keys(keys, train, float(detail), seed)
+        elif kind == "binding":
+            inner_train, inner_validation = key_split(
+                [keys[i] for i in train], config.validation_share, seed
+            )
+            train, test = train[inner_train], train[inner_validation]
+            training = replace(training, binding=detail)  # type: ignore[arg-type]
+        run = _run(method, profile, training, seed, dataset, features, train, test)
+        if kind == "split":
+            splits[split][method].append(run)
+            if split == "row" and method == "scanhd":
+                for row, prediction in zip(test, run.predictions, strict=True):
+                    per_object[objects[row]].append(prediction == dataset.targets[row])
+        elif kind == "curve":
+            curve[method][detail].append(run)
+        else:
+            bindings[detail].append(run)
+        bar.update()
+    bar.close()
+    return {
+        "splits": splits,
+        "curve": curve,
+        "bindings": bindings,
+        "per_object": {
+            name: 100.0 * np.mean(np.stack(rows), axis=0) for name, rows in per_object.items()
+        },
+        "sides": {
+            split: [len(sides[(split, s)][0]) for s in range(config.seeds)] for split in SPLITS
+        },
+    }
+
+
+def _plan(config: EvaluationConfig) -> Iterator[tuple[str, str, int, str, str]]:
+    """Every fit of a run as ``(kind, split, seed, method, detail)``."""
+    for seed in range(config.seeds):
+        for split in SPLITS:
+            for method in config.methods:
+                yield "split", split, seed, method, ""
+        for fraction in config.fractions:
+            for method in config.curve_methods:
+                if method in config.methods:
+                    yield "curve", "row", seed, method, f"{fraction:g}"
+        for binding in BINDINGS:
+            yield "binding", "row", seed, "scanhd", binding
+
+
+def _run(
+    method_name: str,
+    profile: SensorProfile,
+    training: TrainingConfig,
+    seed: int,
+    dataset: Dataset,
+    features: Features,
+    train: IntArray,
+    test: IntArray,
+) -> Run:
+    method = build_method(method_name, profile, training, seed)
+    train_features, test_features = features.select(train), features.select(test)
+    start = time.perf_counter()
+    method.fit(train_features, dataset.targets[train])
+    train_s = time.perf_counter() - start
+    start = time.perf_counter()
+    predictions = method.predict(test_features)
+    infer_ms = 1e3 * (time.perf_counter() - start) / len(test)
+    metrics = parameter_metrics(profile, dataset.targets[test], predictions)
+    return Run(metrics, train_s, infer_ms, predictions)
+
+
+def summarise(runs: Sequence[Run]) -> dict[str, Any]:
+    """Mean and std over seeds of every metric, and of the two timings."""
+    first = runs[0].metrics
+    summary: dict[str, Any] = {}
+    for name, values in first.items():
+        summary[name] = {
+            metric: None
+            if values[metric] is None
+            else _mean_std([run.metrics[name][metric] for run in runs])
+            for metric in ("exact", "win1", "f1")
+            if not (name == "all_five" and metric == "f1")
+        }
+    summary["train_s"] = _mean_std([run.train_s for run in runs])
+    summary["infer_ms"] = _mean_std([run.infer_ms for run in runs])
+    return summary
+
+
+def _mean_std(values: Sequence[float]) -> list[float]:
+    return [round(float(np.mean(values)), 4), round(float(np.std(values)), 4)]
