@@ -73,6 +73,8 @@ class Sample:
     rotation: str
     lighting: str
     key: str
+    line: int = 0
+    """Line of the manifest the sample was read from (not part of the format)."""
 
     def to_json(self, root: Path) -> dict[str, Any]:
         """The manifest line of this sample, with the image path relative to ``root``."""
@@ -112,6 +114,13 @@ class Dataset:
     def column(self, field: str) -> list[str]:
         """One string field of every sample, for example ``key`` or ``lighting``."""
         return [str(getattr(sample, field)) for sample in self.samples]
+
+    def line_of_image(self, image: str | None) -> int | None:
+        """The manifest line of the first sample whose photo is ``image``, if any."""
+        for sample in self.samples:
+            if str(sample.image) == image:
+                return sample.line
+        return None
 
     def subset(self, indices: NDArray[np.int64]) -> Dataset:
         """The samples at ``indices`` (same root and hash)."""
@@ -217,5 +226,6 @@ def _parse_line(
         rotation=record["rotation"],
         lighting=record["lighting"],
         key=record["key"],
+        line=number,
     )
     return sample, [indices[name] for name in profile.names]

@@ -43,9 +43,11 @@ class ImageError(ScanHDError):
 
     code = "invalid_image"
 
-    def __init__(self, reason: str, message: str) -> None:
+    def __init__(self, reason: str, message: str, source: str | None = None) -> None:
         super().__init__(message)
         self.reason = reason
+        self.source = source
+        """The file or upload the photo came from, when known."""
 
 
 class InstructionError(ScanHDError):

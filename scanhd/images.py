@@ -35,10 +35,12 @@ def decode_image(
     ``too_many_pixels`` or ``corrupt``; ``name`` is used in the message.
     """
     if not data:
-        raise ImageError("empty", f"{name}: the file is empty")
+        raise ImageError("empty", f"{name}: the file is empty", source=name)
     if len(data) > max_bytes:
         raise ImageError(
-            "too_large", f"{name}: {len(data)} bytes is more than the limit of {max_bytes} bytes"
+            "too_large",
+            f"{name}: {len(data)} bytes is more than the limit of {max_bytes} bytes",
+            source=name,
         )
     with warnings.catch_warnings():
         # Pillow warns on large images; the explicit pixel limit below is the real guard.
@@ -49,14 +51,18 @@ def decode_image(
             raise ImageError(
                 "unsupported_format",
                 f"{name}: not a recognised image; accepted formats: {', '.join(ACCEPTED_FORMATS)}",
+                source=name,
             ) from exc
         except (OSError, ValueError, Image.DecompressionBombError) as exc:
-            raise ImageError("corrupt", f"{name}: the image header cannot be read ({exc})") from exc
+            raise ImageError(
+                "corrupt", f"{name}: the image header cannot be read ({exc})", source=str(name)
+            ) from exc
         if image.format not in ACCEPTED_FORMATS:
             raise ImageError(
                 "unsupported_format",
                 f"{name}: format {image.format} is not accepted; "
                 f"accepted formats: {', '.join(ACCEPTED_FORMATS)}",
+                source=name,
             )
         width, height = image.size
         if width * height > max_pixels:
@@ -64,23 +70,32 @@ def decode_image(
                 "too_many_pixels",
                 f"{name}: {width}x{height} is {width * height} pixels, "
                 f"more than the limit of {max_pixels}",
+                source=name,
             )
         if width == 0 or height == 0:
-            raise ImageError("corrupt", f"{name}: the image has no pixels")
+            raise ImageError("corrupt", f"{name}: the image has no pixels", source=name)
         try:
             image.load()
             return image.convert("RGB")
         except (OSError, ValueError, SyntaxError, Image.DecompressionBombError) as exc:
-            raise ImageError("corrupt", f"{name}: the image data does not decode ({exc})") from exc
+            raise ImageError(
+                "corrupt", f"{name}: the image data does not decode ({exc})", source=str(name)
+            ) from exc
 
 
 def read_image(path: str | Path, **limits: int) -> Image.Image:
     """Read and decode a photo file; errors name the path."""
+    return decode_image(read_image_bytes(path), name=str(path), **limits)
+
+
+def read_image_bytes(path: str | Path) -> bytes:
+    """A photo file's bytes; a missing or unreadable file raises :class:`ImageError`."""
     path = Path(path)
     try:
-        data = path.read_bytes()
+        return path.read_bytes()
     except FileNotFoundError as exc:
-        raise ImageError("missing", f"{path}: no such file") from exc
+        raise ImageError("missing", f"{path}: no such file", source=str(path)) from exc
     except OSError as exc:
-        raise ImageError("unreadable", f"{path}: cannot be read ({exc.strerror})") from exc
-    return decode_image(data, name=str(path), **limits)
+        raise ImageError(
+            "unreadable", f"{path}: cannot be read ({exc.strerror})", source=str(path)
+        ) from exc

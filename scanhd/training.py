@@ -10,9 +10,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from scanhd.dataset import Dataset
+from scanhd.dataset import MANIFEST, Dataset
 from scanhd.encoders.base import Encoder, FloatArray
 from scanhd.encoders.cache import EmbeddingCache
+from scanhd.errors import DatasetError, ImageError
 from scanhd.hd.encoding import Binding
 from scanhd.metrics import parameter_metrics
 from scanhd.profile import SensorProfile
@@ -56,8 +57,15 @@ class TrainingResult:
 def embed_dataset(
     dataset: Dataset, cache: EmbeddingCache, *, progress: bool = True
 ) -> tuple[FloatArray, FloatArray]:
-    """Image and text embeddings of every sample: ``(n, d_o)``, ``(n, d_t)``."""
-    images = cache.embed_images([sample.image for sample in dataset], progress=progress)
+    """Image and text embeddings of every sample: ``(n, d_o)``, ``(n, d_t)``.
+
+    A photo that cannot be read or decoded stops the run with its manifest line named.
+    """
+    try:
+        images = cache.embed_images([sample.image for sample in dataset], progress=progress)
+    except ImageError as error:
+        line = dataset.line_of_image(error.source)
+        raise DatasetError(str(dataset.root / MANIFEST), str(error), line, "image") from error
     texts = cache.embed_texts([sample.instruction for sample in dataset], progress=progress)
     return images, texts
 

@@ -31,7 +31,7 @@ from tqdm import tqdm
 
 from scanhd.encoders.base import Encoder, FloatArray
 from scanhd.errors import ImageError
-from scanhd.images import decode_image
+from scanhd.images import decode_image, read_image_bytes
 
 KEY_BYTES = 32
 SHARD_ROWS = 2048  # embeddings per shard while computing: bounds the work a failure loses
@@ -66,7 +66,7 @@ class EmbeddingCache:
         content once. Raises :class:`ImageError` naming the file for a missing, unreadable or
         undecodable photo; embeddings computed before it are kept, none is stored for it.
         """
-        digests = [hashlib.sha256(_read_bytes(Path(path))).digest() for path in paths]
+        digests = [hashlib.sha256(read_image_bytes(Path(path))).digest() for path in paths]
         sources = dict(zip(digests, (Path(path) for path in paths), strict=True))
 
         def compute(batch: list[bytes]) -> FloatArray:
@@ -123,21 +123,13 @@ def _batches(items: list[bytes], size: int) -> Iterator[list[bytes]]:
         yield items[start : start + size]
 
 
-def _read_bytes(path: Path) -> bytes:
-    """A photo file's bytes; errors as :func:`scanhd.images.read_image` raises them."""
-    try:
-        return path.read_bytes()
-    except FileNotFoundError as exc:
-        raise ImageError("missing", f"{path}: no such file") from exc
-    except OSError as exc:
-        raise ImageError("unreadable", f"{path}: cannot be read ({exc.strerror})") from exc
-
-
 def _decode(path: Path, digest: bytes) -> Image.Image:
     """Decode ``path``, refusing a file whose bytes changed since they were hashed."""
-    data = _read_bytes(path)
+    data = read_image_bytes(path)
     if hashlib.sha256(data).digest() != digest:
-        raise ImageError("unreadable", f"{path}: the file changed while it was being embedded")
+        raise ImageError(
+            "unreadable", f"{path}: the file changed while it was being embedded", source=str(path)
+        )
     return decode_image(data, name=str(path))
 
 

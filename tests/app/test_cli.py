@@ -1,4 +1,5 @@
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -187,3 +188,21 @@ def test_bad_manifest_fails_training_and_leaves_no_model(
     assert "480 us is not a level" in error
     assert not model.exists()
     assert list(tmp_path.glob(".model.scanhd.*")) == []
+
+
+def test_corrupt_photo_in_the_data_names_its_manifest_line(
+    small_world: Path, data_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    copy = tmp_path / "data"
+    shutil.copytree(small_world, copy)
+    broken = json.loads((copy / "manifest.jsonl").read_text().splitlines()[7])["image"]
+    (copy / broken).write_bytes(b"\xff\xd8\xff\xe0 not really a jpeg")
+    model = tmp_path / "model.scanhd"
+    status = main(
+        ["train", "--data", str(copy), "--out", str(model), "--data-dir", str(data_dir), "--quiet"]
+    )
+    assert status == 1
+    error = capsys.readouterr().err
+    assert "manifest.jsonl, line 8: field 'image'" in error
+    assert broken in error
+    assert not model.exists()
