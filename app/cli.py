@@ -76,6 +76,9 @@ def _parser() -> argparse.ArgumentParser:
     training.add_argument("--binding", choices=BINDINGS, default=defaults.binding)
     training.add_argument("--epochs", type=int, default=defaults.epochs)
     training.add_argument("--learning-rate", type=float, default=defaults.learning_rate)
+    training.add_argument(
+        "--margin", type=float, default=defaults.margin, help="refinement margin (0: paper rule)"
+    )
     training.add_argument("--seed", type=int, default=defaults.seed)
     training.add_argument("--quiet", action="store_true", help="no progress bars")
     training.set_defaults(handler=_train)
@@ -142,6 +145,7 @@ def _train(arguments: argparse.Namespace) -> None:
         dim=arguments.dim,
         binding=arguments.binding,
         learning_rate=arguments.learning_rate,
+        margin=arguments.margin,
         epochs=arguments.epochs,
         seed=arguments.seed,
     )

@@ -60,7 +60,8 @@ class ScanHDRecommender:
         profile: the sensor profile whose parameters are predicted.
         dim: hypervector dimensionality ``D``.
         binding: how photo and instruction are combined (see :mod:`scanhd.hd.encoding`).
-        learning_rate, epochs, batch_size: training hyperparameters of every memory.
+        learning_rate, epochs, batch_size, margin: training hyperparameters of every memory
+            (see :class:`~scanhd.hd.memory.AssociativeMemory`).
         seed: seed of the projections and of the refinement order.
         modalities: ``both``, or ``image`` / ``text`` alone for the modality ablation.
     """
@@ -73,6 +74,7 @@ class ScanHDRecommender:
         learning_rate: float = 0.05,
         epochs: int = 20,
         batch_size: int = 16,
+        margin: float = 0.1,
         seed: int = 0,
         modalities: Literal["both", "image", "text"] = "both",
     ) -> None:
@@ -82,6 +84,7 @@ class ScanHDRecommender:
         self.learning_rate = learning_rate
         self.epochs = epochs
         self.batch_size = batch_size
+        self.margin = margin
         self.seed = seed
         self.modalities = modalities
 
@@ -93,6 +96,7 @@ class ScanHDRecommender:
             "learning_rate": self.learning_rate,
             "epochs": self.epochs,
             "batch_size": self.batch_size,
+            "margin": self.margin,
             "seed": self.seed,
             "modalities": self.modalities,
         }
@@ -124,10 +128,7 @@ class ScanHDRecommender:
         self.encoder_ = BindingEncoder(self.dim, self.binding, self.seed, self.modalities)
         self.encoder_.fit(image_embeddings, text_embeddings)
         self.memories_ = [
-            AssociativeMemory(
-                len(spec.levels), self.learning_rate, self.epochs, self.batch_size, self.seed + k
-            )
-            for k, spec in enumerate(self.profile.parameters)
+            self._memory(k, len(spec.levels)) for k, spec in enumerate(self.profile.parameters)
         ]
         self.review_thresholds_ = np.zeros(len(self.memories_), dtype=np.float32)
 
@@ -251,9 +252,7 @@ class ScanHDRecommender:
         )
         self.memories_ = []
         for k, spec in enumerate(self.profile.parameters):
-            memory = AssociativeMemory(
-                len(spec.levels), self.learning_rate, self.epochs, self.batch_size, self.seed + k
-            )
+            memory = self._memory(k, len(spec.levels))
             prototypes = arrays[f"memory.{spec.name}"].astype(np.float32)
             if prototypes.shape != (len(spec.levels), self.dim):
                 raise ValueError(f"memory.{spec.name} has shape {prototypes.shape}")
@@ -263,6 +262,16 @@ class ScanHDRecommender:
         self.review_thresholds_ = arrays["review_thresholds"].astype(np.float32)
         self._stack()
         return self
+
+    def _memory(self, index: int, n_classes: int) -> AssociativeMemory:
+        return AssociativeMemory(
+            n_classes,
+            learning_rate=self.learning_rate,
+            epochs=self.epochs,
+            batch_size=self.batch_size,
+            margin=self.margin,
+            seed=self.seed + index,
+        )
 
     def _stack(self) -> None:
         blocks, parts, start = [], [], 0

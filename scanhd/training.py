@@ -30,6 +30,7 @@ class TrainingConfig:
     learning_rate: float = 0.05
     epochs: int = 20
     batch_size: int = 16
+    margin: float = 0.1
     seed: int = 0
     validation_share: float = 0.1
     review_precision: float = DEFAULT_REVIEW_PRECISION
@@ -43,6 +44,7 @@ class TrainingConfig:
             learning_rate=self.learning_rate,
             epochs=self.epochs,
             batch_size=self.batch_size,
+            margin=self.margin,
             seed=self.seed,
         )
 

@@ -4,8 +4,12 @@ One memory per scanner parameter. Training has two stages (paper section 4.4):
 
 - adaptive single pass: ``C_y += lr * (1 - cos(h, C_y)) * h`` for every sample, so a sample
   that the class already represents well adds little and common patterns do not saturate it;
-- error-driven refinement epochs: a misclassified sample reinforces its true class and is
-  subtracted from the predicted one, each weighted by ``1 - cos``.
+- error-driven refinement epochs: a sample whose true class does not lead its strongest rival
+  by at least ``margin`` reinforces the true class and is subtracted from the rival, each
+  weighted by ``1 - cos``. With ``margin = 0`` this is the paper's rule (update on
+  misclassification only); a small positive margin keeps sharpening boundaries that the
+  training data already satisfies, which measurably helps on unseen keys (see the evaluation
+  report).
 
 Inference is the cosine-similarity argmax over the class hypervectors.
 """
@@ -30,6 +34,7 @@ class AssociativeMemory:
         epochs: refinement epochs that :meth:`fit` runs after the single pass.
         batch_size: samples whose similarities are computed against the same prototypes before
             their updates are applied; 1 is the strictly sequential rule, larger is faster.
+        margin: how far the true class must lead for a refinement step to leave a sample alone.
         seed: seed of the sample order in refinement epochs.
     """
 
@@ -39,12 +44,14 @@ class AssociativeMemory:
         learning_rate: float = 0.05,
         epochs: int = 20,
         batch_size: int = 16,
+        margin: float = 0.1,
         seed: int = 0,
     ) -> None:
         self.n_classes = n_classes
         self.learning_rate = learning_rate
         self.epochs = epochs
         self.batch_size = batch_size
+        self.margin = margin
         self.seed = seed
 
     def fit(self, hypervectors: FloatArray, labels: IntArray) -> AssociativeMemory:
@@ -70,11 +77,14 @@ class AssociativeMemory:
             similarity = cosine_similarity(block, self.prototypes_)
             own = similarity[np.arange(len(block_labels)), block_labels]
             weights[batch] = self.learning_rate * (1.0 - own)
-            np.add.at(self.prototypes_, block_labels, weights[batch, None] * block)
+            self._accumulate(block_labels, weights[batch], block)
         return weights
 
     def refine(self, hypervectors: FloatArray, labels: IntArray, epochs: int) -> int:
-        """Error-driven refinement epochs; returns the misclassifications of the last epoch."""
+        """Refinement epochs; returns the margin violations of the last epoch.
+
+        Stops early once an epoch has no sample whose true class leads by less than ``margin``.
+        """
         self._check_fitted()
         labels = self._check_labels(labels, hypervectors)
         rng = np.random.default_rng(self.seed)
@@ -86,17 +96,21 @@ class AssociativeMemory:
                 index = order[start : start + self.batch_size]
                 block, block_labels = hypervectors[index], labels[index]
                 similarity = cosine_similarity(block, self.prototypes_)
-                predicted = similarity.argmax(axis=1)
-                wrong = predicted != block_labels
-                if not wrong.any():
+                rows_all = np.arange(len(block_labels))
+                own = similarity[rows_all, block_labels]
+                rivals = similarity.copy()
+                rivals[rows_all, block_labels] = -np.inf
+                rival = rivals.argmax(axis=1)
+                violated = own - rivals[rows_all, rival] < self.margin
+                if not violated.any():
                     continue
-                errors += int(wrong.sum())
-                rows = np.flatnonzero(wrong)
-                truth, guess = block_labels[rows], predicted[rows]
+                errors += int(violated.sum())
+                rows = np.flatnonzero(violated)
+                truth, guess = block_labels[rows], rival[rows]
                 reinforce = self.learning_rate * (1.0 - similarity[rows, truth])
                 penalise = self.learning_rate * (1.0 - similarity[rows, guess])
-                np.add.at(self.prototypes_, truth, reinforce[:, None] * block[rows])
-                np.add.at(self.prototypes_, guess, -penalise[:, None] * block[rows])
+                self._accumulate(truth, reinforce, block[rows])
+                self._accumulate(guess, -penalise, block[rows])
             if errors == 0:
                 break
         return errors
@@ -108,7 +122,7 @@ class AssociativeMemory:
         """
         self._check_fitted()
         labels = self._check_labels(labels, hypervectors)
-        np.add.at(self.prototypes_, labels, -weights[:, None] * hypervectors)
+        self._accumulate(labels, -weights, hypervectors)
 
     def scores(self, hypervectors: FloatArray) -> FloatArray:
         """Cosine similarity to every class: ``(n, D)`` -> ``(n, n_classes)``."""
@@ -119,6 +133,12 @@ class AssociativeMemory:
         """Most similar class per sample: ``(n, D)`` -> ``(n,)``."""
         predicted: IntArray = self.scores(hypervectors).argmax(axis=1).astype(np.int64)
         return predicted
+
+    def _accumulate(self, labels: IntArray, weights: FloatArray, block: FloatArray) -> None:
+        """``C[labels[i]] += weights[i] * block[i]`` for every row, as one matrix product."""
+        coefficients = np.zeros((self.n_classes, len(labels)), dtype=np.float32)
+        coefficients[labels, np.arange(len(labels))] = weights
+        self.prototypes_ += coefficients @ block
 
     def _reset(self, dim: int) -> None:
         self.classes_ = np.arange(self.n_classes, dtype=np.int64)

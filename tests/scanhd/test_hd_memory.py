@@ -44,7 +44,7 @@ def test_refinement_fixes_training_errors() -> None:
     hypervectors = np.where(rng.random((600, 512)) < 0.5, -1.0, 1.0).astype(np.float32)
     labels = rng.integers(0, 3, 600).astype(np.int64)  # arbitrary labels: memorisation only
     single = AssociativeMemory(3, epochs=0).fit(hypervectors, labels)
-    refined = AssociativeMemory(3, epochs=30).fit(hypervectors, labels)
+    refined = AssociativeMemory(3, epochs=30, margin=0.0).fit(hypervectors, labels)
     single_acc = (single.predict(hypervectors) == labels).mean()
     refined_acc = (refined.predict(hypervectors) == labels).mean()
     assert single_acc < 0.85
@@ -78,3 +78,20 @@ def test_refuses_unfitted_and_bad_labels() -> None:
         memory.fit(np.ones((2, 8), dtype=np.float32), np.array([0, 3]))
     with pytest.raises(ValueError, match="expected 2 labels"):
         memory.fit(np.ones((2, 8), dtype=np.float32), np.array([0]))
+
+
+def test_margin_refinement_widens_the_lead_of_the_true_class() -> None:
+    rng = np.random.default_rng(6)
+    hypervectors = np.where(rng.random((300, 1024)) < 0.5, -1.0, 1.0).astype(np.float32)
+    labels = rng.integers(0, 3, 300).astype(np.int64)
+
+    def smallest_lead(memory: AssociativeMemory) -> float:
+        scores = memory.scores(hypervectors)
+        own = scores[np.arange(len(labels)), labels]
+        scores[np.arange(len(labels)), labels] = -np.inf
+        return float(np.min(own - scores.max(axis=1)))
+
+    plain = AssociativeMemory(3, epochs=30, margin=0.0).fit(hypervectors, labels)
+    wide = AssociativeMemory(3, epochs=30, margin=0.02).fit(hypervectors, labels)
+    assert smallest_lead(plain) >= 0.0  # separable: the paper's rule stops at zero errors
+    assert smallest_lead(wide) > smallest_lead(plain) + 0.01
