@@ -5,7 +5,7 @@ SCANHD := $(VENV)/bin/scanhd
 export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
 
-.PHONY: install test lint train bench clean
+.PHONY: install test lint train evaluate bench clean
 
 $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
@@ -28,6 +28,9 @@ clean:
 
 train: install
 	$(SCANHD) train --out models/default.scanhd
+
+evaluate: install
+	$(SCANHD) evaluate --out reports/default
 
 bench: install
 	$(PY) -m benchmarks.core

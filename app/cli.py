@@ -173,7 +173,7 @@ def default_world(data_dir: Path, size: Literal["default", "small"] = "default")
     """The default world (or its small size) under ``data_dir``, generated on first use."""
     world = data_dir / "world" / size
     if not (world / "manifest.jsonl").is_file():
-        print(f"generating the {size} default world in {world}", file=sys.stderr)
+        print(f"generating the {size} world in {world}", file=sys.stderr)
         generate_world(world, seed=0, size=size, overwrite=world.exists())
     return world
 
