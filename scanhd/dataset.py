@@ -43,17 +43,8 @@ FIELDS = (
     "key",
 )
 SLOT_FIELDS = ("task", "coverage", "target", "detail")
-_TEXT_FIELDS = (
-    "id",
-    "image",
-    "object",
-    "category",
-    "surface",
-    "position",
-    "rotation",
-    "lighting",
-    "key",
-)
+_STRUCTURED_FIELDS = ("instruction", "parameters", "slots")
+_TEXT_FIELDS = tuple(name for name in FIELDS if name not in _STRUCTURED_FIELDS)
 
 
 @dataclass(frozen=True)

@@ -10,12 +10,25 @@ from scanhd.profile import load_profile
 
 
 @pytest.fixture(scope="module")
-def quick_report(small_world: Path, data_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def quick_report(
+    small_world: Path, data_dir: Path, tmp_path_factory: pytest.TempPathFactory
+) -> Path:
     out = tmp_path_factory.mktemp("reports") / "quick"
-    status = main([
-        "evaluate", "--quick", "--data", str(small_world), "--out", str(out),
-        "--data-dir", str(data_dir), "--seeds", "2", "--quiet",
-    ])
+    status = main(
+        [
+            "evaluate",
+            "--quick",
+            "--data",
+            str(small_world),
+            "--out",
+            str(out),
+            "--data-dir",
+            str(data_dir),
+            "--seeds",
+            "2",
+            "--quiet",
+        ]
+    )
     assert status == 0
     return out
 
@@ -52,10 +65,24 @@ def test_evaluation_is_repeatable(
     quick_report: Path, small_world: Path, data_dir: Path, tmp_path: Path
 ) -> None:
     again = tmp_path / "again"
-    assert main([
-        "evaluate", "--quick", "--data", str(small_world), "--out", str(again),
-        "--data-dir", str(data_dir), "--seeds", "2", "--quiet",
-    ]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--quick",
+                "--data",
+                str(small_world),
+                "--out",
+                str(again),
+                "--data-dir",
+                str(data_dir),
+                "--seeds",
+                "2",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     first = json.loads((quick_report / "report.json").read_text())["splits"]
     second = json.loads((again / "report.json").read_text())["splits"]
     for split in SPLITS:
@@ -69,8 +96,22 @@ def test_missing_manifest_fails_without_a_partial_report(
     out = tmp_path / "report"
     empty = tmp_path / "empty"
     empty.mkdir()
-    assert main(["evaluate", "--quick", "--data", str(empty), "--out", str(out),
-                 "--data-dir", str(data_dir), "--quiet"]) == 1
+    assert (
+        main(
+            [
+                "evaluate",
+                "--quick",
+                "--data",
+                str(empty),
+                "--out",
+                str(out),
+                "--data-dir",
+                str(data_dir),
+                "--quiet",
+            ]
+        )
+        == 1
+    )
     assert "manifest.jsonl: missing" in capsys.readouterr().err
     assert not out.exists()
     assert [p.name for p in tmp_path.iterdir()] == ["empty"]

@@ -22,23 +22,10 @@ from flywheel.knowledge import (
 )
 from flywheel.synth.photos import VIEWS
 from flywheel.synth.world import MANIFEST, WORLD_SIZES, generate_world, plan_world
+from scanhd.dataset import FIELDS
 from scanhd.profile import load_profile
 from tests.flywheel.conftest import SCANNER_WORDS, read_manifest
 
-FIELDS = {
-    "id",
-    "image",
-    "instruction",
-    "parameters",
-    "slots",
-    "object",
-    "category",
-    "surface",
-    "position",
-    "rotation",
-    "lighting",
-    "key",
-}
 SHARED_BY_KEY = ("instruction", "parameters", "slots", "object", "category", "surface")
 
 
@@ -57,9 +44,9 @@ def pixels(world: Path, record: dict[str, Any]) -> np.ndarray[Any, np.dtype[np.f
 def test_manifest_lines_have_exactly_the_agreed_fields(small_records: list[dict[str, Any]]) -> None:
     assert len(small_records) == WORLD_SIZES["small"] * 27
     for record in small_records:
-        assert set(record) == FIELDS
+        assert list(record) == list(FIELDS)
         assert set(record["slots"]) == {"task", "coverage", "target", "detail"}
-        assert all(isinstance(record[name], str) for name in FIELDS - {"parameters", "slots"})
+        assert all(isinstance(record[name], str) for name in set(FIELDS) - {"parameters", "slots"})
         assert record["lighting"] in {"full", "side", "dark"}
     assert len({record["id"] for record in small_records}) == len(small_records)
 

@@ -18,18 +18,33 @@ def _world(root: Path, lightings: tuple[str, ...], keys: int = 6) -> Path:
     for key in range(keys):
         for position in ("p0", "p1", "p2"):
             for lighting in lightings:
-                lines.append({
-                    "id": f"k{key}-{position}-{lighting}", "image": "images/x.png",
-                    "instruction": f"outline part {key}",
-                    "parameters": {"sampling_frequency": 100, "measurement_range_x": "full",
-                                   "exposure_time": 120, "cmos_dynamic_range": 1,
-                                   "light_intensity": "normal"},
-                    "slots": {"task": "global_outline", "coverage": "global",
-                              "target": "whole object", "detail": "coarse"},
-                    "object": "gauge_block_ceramic", "category": "calibration",
-                    "surface": "neutral", "position": position, "rotation": "r0",
-                    "lighting": lighting, "key": f"k{key}",
-                })
+                lines.append(
+                    {
+                        "id": f"k{key}-{position}-{lighting}",
+                        "image": "images/x.png",
+                        "instruction": f"outline part {key}",
+                        "parameters": {
+                            "sampling_frequency": 100,
+                            "measurement_range_x": "full",
+                            "exposure_time": 120,
+                            "cmos_dynamic_range": 1,
+                            "light_intensity": "normal",
+                        },
+                        "slots": {
+                            "task": "global_outline",
+                            "coverage": "global",
+                            "target": "whole object",
+                            "detail": "coarse",
+                        },
+                        "object": "gauge_block_ceramic",
+                        "category": "calibration",
+                        "surface": "neutral",
+                        "position": position,
+                        "rotation": "r0",
+                        "lighting": lighting,
+                        "key": f"k{key}",
+                    }
+                )
     (root / "manifest.jsonl").write_text("".join(json.dumps(line) + "\n" for line in lines))
     return root
 
@@ -63,8 +78,11 @@ def test_a_split_with_an_empty_side_is_refused(tmp_path: Path, profile: SensorPr
 def test_summarise_gives_mean_and_std_over_seeds(profile: SensorProfile) -> None:
     def run(exact: float) -> Run:
         metrics = {
-            name: {"exact": exact, "win1": None if name == "measurement_range_x" else 100.0,
-                   "f1": exact}
+            name: {
+                "exact": exact,
+                "win1": None if name == "measurement_range_x" else 100.0,
+                "f1": exact,
+            }
             for name in (*profile.names, "average")
         }
         metrics["all_five"] = {"exact": exact, "win1": exact, "f1": None}
