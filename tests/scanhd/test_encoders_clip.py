@@ -13,63 +13,26 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from PIL import Image
 
 from scanhd.encoders import ClipEncoder, Encoder, build_encoder
 from scanhd.errors import EncoderUnavailableError
-
-EMBED_DIM = 32
-
-
-def _config(width: int = 32) -> dict[str, object]:
-    return {
-        "embed_dim": EMBED_DIM,
-        "vision_cfg": {
-            "image_size": 32,
-            "layers": 1,
-            "width": width,
-            "head_width": 16,
-            "patch_size": 16,
-        },
-        "text_cfg": {
-            "context_length": 16,
-            "vocab_size": 49408,
-            "width": width,
-            "heads": 2,
-            "layers": 1,
-        },
-    }
-
-
-def _checkpoint(config_path: Path, target: Path, seed: int) -> Path:
-    """Random weights for the architecture in ``config_path``, saved as a state dict."""
-    import open_clip
-
-    torch.manual_seed(seed)
-    model = open_clip.CLIP(**json.loads(config_path.read_text()))
-    if target.suffix == ".safetensors":
-        from safetensors.torch import save_file
-
-        save_file(model.state_dict(), str(target))
-    else:
-        torch.save(model.state_dict(), target)
-    return target
+from tests.tiny_clip import EMBED_DIM, save_tiny_clip_weights, tiny_clip_config
 
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     folder = tmp_path_factory.mktemp("clip")
     config = folder / "scanhd-test-tiny-vit.json"
-    config.write_text(json.dumps(_config()))
+    config.write_text(json.dumps(tiny_clip_config()))
     wide = folder / "scanhd-test-tiny-vit-wide.json"
-    wide.write_text(json.dumps(_config(width=48)))
+    wide.write_text(json.dumps(tiny_clip_config(width=48)))
     return {
         "config": config,
         "wide_config": wide,
-        "weights": _checkpoint(config, folder / "tiny.safetensors", seed=0),
-        "other_weights": _checkpoint(config, folder / "tiny-other.pt", seed=1),
-        "wide_weights": _checkpoint(wide, folder / "wide.pt", seed=0),
+        "weights": save_tiny_clip_weights(config, folder / "tiny.safetensors", seed=0),
+        "other_weights": save_tiny_clip_weights(config, folder / "tiny-other.pt", seed=1),
+        "wide_weights": save_tiny_clip_weights(wide, folder / "wide.pt", seed=0),
     }
 
 
@@ -126,7 +89,7 @@ def test_empty_inputs_give_empty_matrices(encoder: ClipEncoder) -> None:
     assert encoder.encode_texts([]).shape == (0, EMBED_DIM)
 
 
-def test_fingerprint_names_architecture_and_checkpoint(
+def test_fingerprint_names_architecture_andsave_tiny_clip_weights(
     encoder: ClipEncoder, files: dict[str, Path]
 ) -> None:
     fingerprint = encoder.fingerprint()
@@ -177,7 +140,7 @@ def test_config_named_like_a_builtin_architecture_is_refused(
     tmp_path: Path, files: dict[str, Path]
 ) -> None:
     shadowing = tmp_path / "ViT-B-32.json"
-    shadowing.write_text(json.dumps(_config()))
+    shadowing.write_text(json.dumps(tiny_clip_config()))
     with pytest.raises(EncoderUnavailableError, match="already an open_clip architecture"):
         ClipEncoder(str(shadowing), files["weights"])
 
