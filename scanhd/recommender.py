@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from scanhd.errors import NotFittedError
-from scanhd.hd.encoding import Binding, BindingEncoder
+from scanhd.hd.encoding import DEFAULT_BINDING, Binding, BindingEncoder
 from scanhd.hd.memory import AssociativeMemory
 from scanhd.hd.ops import FloatArray
 from scanhd.profile import Level, SensorProfile
@@ -70,7 +70,7 @@ class ScanHDRecommender:
         self,
         profile: SensorProfile,
         dim: int = 10_000,
-        binding: Binding = "bundle",
+        binding: Binding = DEFAULT_BINDING,
         learning_rate: float = 0.05,
         epochs: int = 20,
         batch_size: int = 16,

@@ -14,7 +14,7 @@ from scanhd.dataset import MANIFEST, Dataset
 from scanhd.encoders.base import Encoder, FloatArray
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.errors import DatasetError, ImageError
-from scanhd.hd.encoding import Binding
+from scanhd.hd.encoding import DEFAULT_BINDING, Binding
 from scanhd.metrics import parameter_metrics
 from scanhd.profile import SensorProfile
 from scanhd.recommender import DEFAULT_REVIEW_PRECISION, ScanHDRecommender
@@ -26,7 +26,7 @@ class TrainingConfig:
     """Hyperparameters of a training run."""
 
     dim: int = 10_000
-    binding: Binding = "bundle"
+    binding: Binding = DEFAULT_BINDING
     learning_rate: float = 0.05
     epochs: int = 20
     batch_size: int = 16

@@ -24,6 +24,10 @@ from scanhd.hd.ops import FloatArray, bind, random_bipolar, sign
 
 Binding = Literal["bundle", "hadamard", "both"]
 BINDINGS: tuple[Binding, ...] = ("bundle", "hadamard", "both")
+DEFAULT_BINDING: Binding = "both"
+"""Chosen on validation keys carved from the training side of the default world: ``both``
+matched ``bundle`` on average Exact and beat it on all-five Exact; ``hadamard`` alone trailed
+far behind (the evaluation report's binding table)."""
 
 
 class BindingEncoder:
@@ -40,7 +44,7 @@ class BindingEncoder:
     def __init__(
         self,
         dim: int = 10_000,
-        binding: Binding = "bundle",
+        binding: Binding = DEFAULT_BINDING,
         seed: int = 0,
         modalities: Literal["both", "image", "text"] = "both",
     ) -> None:

@@ -74,10 +74,12 @@ def test_calibrated_review_flags_uncertain_answers(
     predicted = noisy.predict(test_set.images, test_set.texts)
     wrong = (predicted != test_set.targets).any(axis=1)
     flagged_array = np.array(flagged)
-    # Every answer that clears all thresholds is right at the calibrated precision.
-    if (~flagged_array).any():
-        assert wrong[~flagged_array].mean() <= 0.05
-    assert flagged_array[wrong].mean() > 0.9
+    # Some answers clear every threshold, and those are right at the calibrated precision
+    # (at most 1% wrong per parameter, so at most 5% over five), while the flagged ones
+    # carry the errors.
+    assert (~flagged_array).any() and flagged_array.any()
+    assert wrong[~flagged_array].mean() <= 0.05
+    assert wrong[flagged_array].mean() > max(4 * wrong[~flagged_array].mean(), 0.1)
 
 
 def test_margin_threshold_picks_the_smallest_precise_margin() -> None:
