@@ -45,6 +45,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
     parser = _parser()
     arguments = parser.parse_args(argv)
+    if arguments.handler is _recommend:
+        if arguments.image is not None and arguments.instruction is None:
+            parser.error("recommend: --image needs --instruction")
+        if arguments.batch is not None and arguments.instruction is not None:
+            parser.error("recommend: --instruction goes with --image, not with --batch")
     try:
         arguments.handler(arguments)
     except ScanHDError as error:
@@ -221,10 +226,6 @@ def _evaluate(arguments: argparse.Namespace) -> None:
 
 
 def _recommend(arguments: argparse.Namespace) -> None:
-    if arguments.image is not None and arguments.instruction is None:
-        raise DatasetError("--image", "needs --instruction")
-    if arguments.batch is not None and arguments.instruction is not None:
-        raise DatasetError("--instruction", "goes with --image, not with --batch")
     loaded = artifact.load(arguments.model)
     encoder = _encoder_for(loaded, arguments)
     artifact.ensure_encoder(loaded.manifest, encoder.fingerprint(), str(arguments.model))

@@ -8,7 +8,7 @@ hyperparameters, keeping the calibrated margins.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Literal
 
 from scanhd.dataset import MANIFEST, Dataset
 from scanhd.encoders.base import Encoder, FloatArray
@@ -35,10 +35,13 @@ class TrainingConfig:
     validation_share: float = 0.1
     review_precision: float = DEFAULT_REVIEW_PRECISION
 
-    def recommender(self, profile: SensorProfile) -> ScanHDRecommender:
-        """An untrained recommender with these hyperparameters."""
+    def recommender(
+        self, profile: SensorProfile, modalities: Literal["both", "image", "text"] = "both"
+    ) -> ScanHDRecommender:
+        """An untrained recommender with these hyperparameters, seeing ``modalities``."""
         return ScanHDRecommender(
             profile,
+            modalities=modalities,
             dim=self.dim,
             binding=self.binding,
             learning_rate=self.learning_rate,

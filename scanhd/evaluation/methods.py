@@ -33,8 +33,7 @@ class ScanHDMethod:
     modalities: Literal["both", "image", "text"] = "both"
 
     def fit(self, features: Features, targets: IntArray) -> ScanHDMethod:
-        recommender = self.config.recommender(self.profile)
-        recommender.modalities = self.modalities
+        recommender = self.config.recommender(self.profile, self.modalities)
         self.recommender_ = recommender.fit(features.images, features.texts, targets)
         return self
 

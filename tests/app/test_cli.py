@@ -211,3 +211,9 @@ def test_corrupt_photo_in_the_data_names_its_manifest_line(
     assert "manifest.jsonl, line 8: field 'image'" in error
     assert broken in error
     assert not model.exists()
+
+
+def test_recommend_usage_errors_exit_2(small_model: Path) -> None:
+    with pytest.raises(SystemExit) as caught:
+        main(["recommend", "--model", str(small_model), "--image", "photo.jpg"])
+    assert caught.value.code == 2
