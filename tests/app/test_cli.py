@@ -13,6 +13,12 @@ def _manifest(world: Path) -> list[dict[str, object]]:
     return [json.loads(line) for line in (world / "manifest.jsonl").read_text().splitlines()]
 
 
+def _recommend_batch(model: Path, requests: Path, out: Path) -> int:
+    return main(
+        ["recommend", "--model", str(model), "--batch", str(requests), "--output", str(out)]
+    )
+
+
 def test_train_writes_a_described_model(small_model: Path, small_world: Path) -> None:
     loaded = artifact.load(small_model)
     manifest = loaded.manifest
@@ -66,40 +72,14 @@ def test_batch_answers_every_request_in_order(
         )
     )
     out = tmp_path / "answers.jsonl"
-    assert (
-        main(
-            [
-                "recommend",
-                "--model",
-                str(small_model),
-                "--batch",
-                str(requests),
-                "--output",
-                str(out),
-            ]
-        )
-        == 0
-    )
+    assert _recommend_batch(small_model, requests, out) == 0
     answers = [json.loads(line) for line in out.read_text().splitlines()]
     assert len(answers) == 6
     # Each answer matches a single-request answer for the same input.
     single = tmp_path / "one.jsonl"
     single.write_text(requests.read_text().splitlines()[3] + "\n")
     one_out = tmp_path / "one_out.jsonl"
-    assert (
-        main(
-            [
-                "recommend",
-                "--model",
-                str(small_model),
-                "--batch",
-                str(single),
-                "--output",
-                str(one_out),
-            ]
-        )
-        == 0
-    )
+    assert _recommend_batch(small_model, single, one_out) == 0
     alone = json.loads(one_out.read_text())
     # Same answer; scores may differ in the last float digits between batch sizes (BLAS).
     assert alone["review_recommended"] == answers[3]["review_recommended"]
@@ -120,20 +100,7 @@ def test_bad_batch_line_names_line_and_field_and_writes_nothing(
         + "\n"
     )
     out = tmp_path / "answers.jsonl"
-    assert (
-        main(
-            [
-                "recommend",
-                "--model",
-                str(small_model),
-                "--batch",
-                str(requests),
-                "--output",
-                str(out),
-            ]
-        )
-        == 1
-    )
+    assert _recommend_batch(small_model, requests, out) == 1
     error = capsys.readouterr().err
     assert "requests.jsonl, line 2: field 'instruction': the instruction is empty" in error
     assert not out.exists()
