@@ -122,7 +122,9 @@ class ScanHDRecommender:
         """
         if not hasattr(self, "memories_"):
             self._initialise(image_embeddings, text_embeddings)
-        return self._learn(image_embeddings, text_embeddings, targets)[1]
+        weights = self._learn(image_embeddings, text_embeddings, targets)[1]
+        self._stack()
+        return weights
 
     def _initialise(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> None:
         self.encoder_ = BindingEncoder(self.dim, self.binding, self.seed, self.modalities)
@@ -141,7 +143,6 @@ class ScanHDRecommender:
         weights = np.stack(
             [m.partial_fit(hypervectors, targets[:, k]) for k, m in enumerate(self.memories_)], 1
         )
-        self._stack()
         return hypervectors, weights
 
     def unlearn(
