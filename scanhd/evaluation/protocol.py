@@ -122,7 +122,11 @@ def evaluate(
             )
             train, test = train[inner_train], train[inner_validation]
             training = replace(training, binding=detail)  # type: ignore[arg-type]
-        run = _run(method, profile, training, seed, dataset, features, train, test)
+        if kind == "curve" and float(detail) == 1.0:
+            # The whole training side is the row split itself, fitted just before for this seed.
+            run = splits["row"][method][-1]
+        else:
+            run = _run(method, profile, training, seed, dataset, features, train, test)
         if kind == "split":
             splits[split][method].append(run)
             if split == "row" and method == "scanhd":
