@@ -14,11 +14,13 @@ import tempfile
 from collections.abc import Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 from PIL import Image
 
-from flywheel.synth.world import generate_world
+from app.service_cli import add_service_commands
+from flywheel.models import train_model
+from flywheel.synth.world import default_world, generate_world
 from scanhd import artifact
 from scanhd.baselines import Features
 from scanhd.dataset import read_dataset
@@ -30,7 +32,7 @@ from scanhd.evaluation import EvaluationConfig, build_report, evaluate, write_re
 from scanhd.hd.encoding import BINDINGS
 from scanhd.images import read_image
 from scanhd.profile import DEFAULT_PROFILE, load_profile
-from scanhd.training import TrainingConfig, embed_dataset, train
+from scanhd.training import TrainingConfig, embed_dataset
 from scanhd.validation import check_instruction
 
 DEFAULT_DATA_DIR = "var"
@@ -111,6 +113,7 @@ def _parser() -> argparse.ArgumentParser:
     recommend.add_argument("--output", type=Path, help="write the JSON lines here (with --batch)")
     _add_encoder_options(recommend, with_name=False)
     recommend.set_defaults(handler=_recommend)
+    add_service_commands(commands)
     return parser
 
 
@@ -155,32 +158,12 @@ def _train(arguments: argparse.Namespace) -> None:
         seed=arguments.seed,
     )
     cache = EmbeddingCache(arguments.data_dir / "embeddings", encoder)
-    result = train(dataset, profile, encoder, cache, config, progress=not arguments.quiet)
-    manifest = artifact.build_manifest(
-        result.recommender,
-        encoder_name=encoder.name,
-        encoder_fingerprint=encoder.fingerprint(),
-        image_dim=encoder.image_dim,
-        text_dim=encoder.text_dim,
-        data_hash=dataset.content_hash,
-        samples=len(dataset),
-        metrics=result.metrics,
-    )
-    artifact.save(arguments.out, result.recommender, manifest)
-    average = result.metrics["validation"]["average"]["exact"]
+    model = train_model(dataset, profile, encoder, cache, config, progress=not arguments.quiet)
+    artifact.save(arguments.out, model.recommender, model.manifest)
     print(
-        f"model {manifest['version']} -> {arguments.out} "
-        f"({len(dataset)} samples; validation average Exact {average:.1f}%)"
+        f"model {model.version} -> {arguments.out} "
+        f"({len(dataset)} samples; validation average Exact {model.validation_exact:.1f}%)"
     )
-
-
-def default_world(data_dir: Path, size: Literal["default", "small"] = "default") -> Path:
-    """The default world (or its small size) under ``data_dir``, generated on first use."""
-    world = data_dir / "world" / size
-    if not (world / "manifest.jsonl").is_file():
-        print(f"generating the {size} world in {world}", file=sys.stderr)
-        generate_world(world, seed=0, size=size, overwrite=world.exists())
-    return world
 
 
 def _evaluate(arguments: argparse.Namespace) -> None:

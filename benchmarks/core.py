@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.cli import default_world
+from flywheel.synth.world import default_world
 from scanhd.dataset import Dataset, read_dataset
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.encoders.lite import LiteEncoder

@@ -54,6 +54,7 @@ class InstructionError(ScanHDError):
     """An instruction is empty, too long or has no letter in it."""
 
     code = "invalid_instruction"
+    field = "instruction"
 
 
 class DatasetError(ScanHDError):

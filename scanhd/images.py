@@ -99,3 +99,9 @@ def read_image_bytes(path: str | Path) -> bytes:
         raise ImageError(
             "unreadable", f"{path}: cannot be read ({exc.strerror})", source=str(path)
         ) from exc
+
+
+def image_format(data: bytes) -> str:
+    """The container format of encoded photo bytes already accepted by :func:`decode_image`."""
+    with Image.open(io.BytesIO(data)) as image:
+        return str(image.format)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import sys
 import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -173,6 +174,15 @@ class _Job:
     seed: int
     plan: KeyPlan
     root: str
+
+
+def default_world(data_dir: Path, size: Literal["default", "small"] = "default") -> Path:
+    """The default world (or its small size) under ``data_dir``, generated on first use."""
+    world = data_dir / "world" / size
+    if not (world / "manifest.jsonl").is_file():
+        print(f"generating the {size} world in {world}", file=sys.stderr)
+        generate_world(world, seed=0, size=size, overwrite=world.exists())
+    return world
 
 
 def _run(jobs: Sequence[_Job], workers: int) -> Iterator[list[str]]:

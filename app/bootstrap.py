@@ -1,0 +1,74 @@
+"""First start of a service: schema, a default model, an admin key.
+
+Run by ``scanhd serve`` (and so by ``make serve`` and the Docker entrypoint) before uvicorn
+starts; every step is skipped when already done, so later starts only check.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.settings import Settings
+from flywheel.models import train_model
+from flywheel.store import keys, versions
+from flywheel.store.database import make_engine, session_factory, transaction, upgrade
+from flywheel.synth.world import default_world
+from scanhd.dataset import read_dataset
+from scanhd.encoders import build_encoder
+from scanhd.encoders.cache import EmbeddingCache
+from scanhd.profile import load_profile
+from scanhd.training import TrainingConfig
+
+DEFAULT_MODEL_NOTE = "default model, trained on the default world at first start"
+
+
+@dataclass(frozen=True)
+class Prepared:
+    active_version: str
+    trained: bool
+    admin_key: str | None
+    """The plain admin key when this start created it (shown once, never stored)."""
+
+
+def prepare(settings: Settings, *, progress: bool = True) -> Prepared:
+    """Migrate, train and activate a default model if none is active, create an admin key."""
+    url = settings.resolved_database_url()
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    upgrade(url)
+    engine = make_engine(url)
+    sessions = session_factory(engine)
+    try:
+        with sessions() as session:
+            active = versions.active_version(session)
+        trained = active is None
+        if active is None:
+            active = _train_default(settings, sessions, progress)
+        admin_key = None
+        with transaction(sessions) as session:
+            if not keys.has_admin(session):
+                _, admin_key = keys.create_key(session, "admin", "admin")
+    finally:
+        engine.dispose()
+    return Prepared(active, trained, admin_key)
+
+
+def _train_default(settings: Settings, sessions: sessionmaker[Session], progress: bool) -> str:
+    print("no active model: training the default model from the default world", file=sys.stderr)
+    profile = load_profile()
+    dataset = read_dataset(default_world(settings.data_dir), profile)
+    encoder = build_encoder(
+        settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
+    )
+    cache = EmbeddingCache(settings.data_dir / "embeddings", encoder)
+    model = train_model(dataset, profile, encoder, cache, TrainingConfig(), progress=progress)
+    with transaction(sessions) as session:
+        versions.add_version(session, model.to_bytes(), model.manifest, note=DEFAULT_MODEL_NOTE)
+        versions.set_active(session, model.version, "first start")
+    print(
+        f"model {model.version} active (validation average Exact {model.validation_exact:.1f}%)",
+        file=sys.stderr,
+    )
+    return model.version

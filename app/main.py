@@ -1,0 +1,88 @@
+"""The FastAPI application, built by :func:`create_app` (uvicorn runs it as a factory)."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from fastapi.concurrency import run_in_threadpool
+
+from app.errors import install_error_handlers
+from app.limits import BodyLimitMiddleware
+from app.observability import ObservabilityMiddleware, configure_logging
+from app.recommending import Recommending
+from app.registry import ModelRegistry
+from app.routers import feedback, models, ops, recommend, recommendations
+from app.settings import Settings, get_settings
+from app.state import ServiceState
+from flywheel.store.database import ensure_at_head, make_engine, session_factory
+from flywheel.store.photos import PhotoStore
+from scanhd.encoders import build_encoder
+from scanhd.profile import load_profile
+
+logger = logging.getLogger("scanhd.service")
+
+DESCRIPTION = """Task-aware laser-profiler configuration. Cell controllers POST a pre-scan photo and
+an instruction to `/v1/recommend` and get the five scanner parameters with per-level scores;
+they report what was used and how the scan came out to `/v1/feedback`. Every route but the
+health checks needs an API key in the `X-API-Key` header."""
+
+
+def build_state(settings: Settings) -> ServiceState:
+    """Connect, check the schema, load the encoder and the active model (if any)."""
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    engine = make_engine(settings.resolved_database_url())
+    ensure_at_head(engine)
+    sessions = session_factory(engine)
+    profile = load_profile()
+    encoder = build_encoder(
+        settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
+    )
+    encoder.encode_texts(["warm up"])  # load the weights now, not on the first request
+    registry = ModelRegistry(sessions, encoder.fingerprint(), profile)
+    registry.sync()
+    photos = PhotoStore(settings.data_dir / "photos")
+    recommending = Recommending(
+        sessions,
+        registry,
+        encoder,
+        photos,
+        max_image_bytes=settings.max_image_bytes,
+        max_image_pixels=settings.max_image_pixels,
+        text_cache_size=settings.text_cache_size,
+    )
+    return ServiceState(
+        settings, engine, sessions, profile, encoder, photos, registry, recommending
+    )
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or get_settings()
+    configure_logging(settings.log_level)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        state = await run_in_threadpool(build_state, settings)
+        app.state.scanhd = state
+        state.registry.follow(settings.model_poll_seconds)
+        logger.info("serving", extra={"fields": {"model_loaded": state.registry.loaded}})
+        try:
+            yield
+        finally:
+            state.registry.stop()
+            state.engine.dispose()
+
+    app = FastAPI(
+        title="ScanHD",
+        version="1",
+        description=DESCRIPTION,
+        lifespan=lifespan,
+    )
+    install_error_handlers(app)
+    for module in (recommend, feedback, recommendations, models, ops):
+        app.include_router(module.router)
+    app.add_middleware(BodyLimitMiddleware, max_image_bytes=settings.max_image_bytes)
+    app.add_middleware(ObservabilityMiddleware)
+    return app

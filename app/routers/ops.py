@@ -1,0 +1,75 @@
+"""Liveness, readiness and metrics for the plant's monitoring."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import JSONResponse, Response
+from sqlalchemy import func, select, text
+from sqlalchemy.exc import SQLAlchemyError
+
+from app.deps import StateDep
+from app.errors import error_body
+from app.observability import METRICS_CONTENT_TYPE, render_metrics
+from app.routers.responses import errors
+from app.schemas import Health, Readiness
+from app.state import ServiceState
+from flywheel.store.models import Sample
+
+router = APIRouter(tags=["operations"])
+
+QUEUED_STATUSES = ("candidate", "needs_review")
+
+
+@router.get("/healthz", response_model=Health, summary="The process is alive")
+def healthz() -> Health:
+    return Health(status="ok")
+
+
+@router.get(
+    "/readyz",
+    response_model=Readiness,
+    summary="A model is loaded and the database answers",
+    responses=errors(503),
+)
+def readyz(state: StateDep) -> Readiness | JSONResponse:
+    if not state.registry.loaded:
+        return _unready("model_unavailable", "no model version is loaded yet")
+    try:
+        with state.engine.connect() as connection:
+            connection.execute(text("SELECT 1"))
+    except SQLAlchemyError as exc:
+        return _unready(
+            "database_unavailable", f"the database does not answer ({type(exc).__name__})"
+        )
+    return Readiness(status="ready", model_version=state.registry.current.version)
+
+
+@router.get(
+    "/metrics",
+    summary="Prometheus metrics",
+    response_class=Response,
+    responses={200: {"content": {"text/plain": {"schema": {"type": "string"}}}}},
+)
+async def metrics(state: StateDep) -> Response:
+    body = await run_in_threadpool(render_metrics, lambda: _queue_depth(state))
+    return Response(body, media_type=METRICS_CONTENT_TYPE)
+
+
+def _queue_depth(state: ServiceState) -> dict[str, int]:
+    try:
+        with state.sessions() as session:
+            rows = session.execute(
+                select(Sample.status, func.count())
+                .where(Sample.status.in_(QUEUED_STATUSES))
+                .group_by(Sample.status)
+            ).all()
+    except SQLAlchemyError:
+        return {}
+    depth = dict.fromkeys(QUEUED_STATUSES, 0)
+    depth.update({status: count for status, count in rows})
+    return depth
+
+
+def _unready(code: str, message: str) -> JSONResponse:
+    return JSONResponse(error_body(code, message), status_code=503, headers={"Retry-After": "1"})

@@ -1,0 +1,25 @@
+"""``GET /v1/recommendations/{id}``: one stored recommendation with its feedback."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from app.deps import ReaderCaller, SessionDep
+from app.routers.public import recommendation_detail
+from app.routers.responses import errors
+from app.schemas import RecommendationDetail
+from flywheel.store.records import get_recommendation
+
+router = APIRouter(prefix="/v1/recommendations", tags=["recommend"])
+
+
+@router.get(
+    "/{recommendation_id}",
+    response_model=RecommendationDetail,
+    summary="One recommendation and the feedback on it",
+    responses=errors(401, 403, 404, 503),
+)
+def read_recommendation(
+    recommendation_id: str, session: SessionDep, caller: ReaderCaller
+) -> RecommendationDetail:
+    return recommendation_detail(get_recommendation(session, recommendation_id))

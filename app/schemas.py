@@ -1,0 +1,133 @@
+"""Request and response bodies of the HTTP API."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, StrictStr
+
+LevelValue = StrictInt | StrictFloat | StrictStr
+Outcome = Literal["ok", "saturated", "clipped", "dropouts", "too_sparse", "other"]
+
+EXAMPLE_PARAMETERS: dict[str, Any] = {
+    "sampling_frequency": 500,
+    "measurement_range_x": "half",
+    "exposure_time": 120,
+    "cmos_dynamic_range": 5,
+    "light_intensity": "normal",
+}
+
+
+class Strict(BaseModel):
+    """Unknown fields are refused, never ignored."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
+class ErrorDetail(BaseModel):
+    code: str = Field(examples=["invalid_parameters"])
+    message: str = Field(examples=["exposure_time: 90 us is not a level of this sensor profile"])
+    field: str | None = Field(None, examples=["exposure_time"])
+
+
+class ErrorPublic(BaseModel):
+    error: ErrorDetail
+
+
+class ParameterChoicePublic(BaseModel):
+    value: LevelValue = Field(description="The recommended level.")
+    scores: dict[str, float] = Field(description="Cosine similarity of every level.")
+    margin: float = Field(description="Best minus second-best score.")
+
+
+class RecommendFields(Strict):
+    """The text fields of ``/v1/recommend``, in the multipart form and in JSON alike."""
+
+    instruction: str = Field(
+        min_length=1,
+        max_length=1000,
+        description="1 to 1000 characters with at least one letter.",
+        examples=["check the solder joints up close"],
+    )
+    cell_id: str | None = Field(None, min_length=1, max_length=100, examples=["cell-07"])
+    client_request_id: str | None = Field(
+        None,
+        min_length=1,
+        max_length=200,
+        description="Retries with the same id are answered once.",
+    )
+
+
+class RecommendJSON(RecommendFields):
+    """The JSON form of ``/v1/recommend``."""
+
+    image_base64: str = Field(description="The photo's bytes (JPEG, PNG, BMP or TIFF), base64.")
+
+
+class RecommendationPublic(BaseModel):
+    recommendation_id: str
+    model_version: str
+    parameters: dict[str, ParameterChoicePublic]
+    review_recommended: bool = Field(
+        description="True when some parameter's margin is below its calibrated threshold."
+    )
+    latency_ms: float
+
+
+class FeedbackCreate(Strict):
+    recommendation_id: str = Field(min_length=1, max_length=32)
+    parameters_used: dict[str, LevelValue] = Field(
+        description="All five parameters as used on the scanner.",
+        examples=[EXAMPLE_PARAMETERS],
+    )
+    outcome: Outcome
+    note: str | None = Field(None, max_length=2000)
+    client_feedback_id: str | None = Field(None, min_length=1, max_length=200)
+
+
+class FeedbackPublic(BaseModel):
+    feedback_id: str
+    recommendation_id: str
+    created_at: datetime
+    parameters_used: dict[str, LevelValue]
+    outcome: Outcome
+    note: str | None
+    disagrees: bool = Field(description="Whether any parameter used differs from the advice.")
+    disagreements: list[str]
+    sample_id: str = Field(description="The candidate triplet this feedback became.")
+
+
+class RecommendationDetail(RecommendationPublic):
+    created_at: datetime
+    cell_id: str | None
+    instruction: str
+    photo_sha256: str
+    feedback: list[FeedbackPublic]
+
+
+class ModelVersionPublic(BaseModel):
+    version: str
+    created_at: datetime
+    parent: str | None
+    encoder_name: str
+    profile_name: str
+    samples: int
+    metrics: dict[str, Any]
+    note: str | None
+    artifact_sha256: str
+    active: bool
+
+
+class ModelsPublic(BaseModel):
+    data: list[ModelVersionPublic]
+    count: int
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+
+
+class Readiness(BaseModel):
+    status: Literal["ready"]
+    model_version: str

@@ -1,0 +1,140 @@
+"""The service's commands: ``serve``, ``db upgrade``, ``keys create|revoke|list``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from app.bootstrap import prepare
+from app.settings import Settings, get_settings
+from flywheel.store import keys
+from flywheel.store.database import (
+    ensure_at_head,
+    make_engine,
+    session_factory,
+    transaction,
+    upgrade,
+)
+from flywheel.store.models import ApiKey
+from scanhd.errors import ScanHDError
+
+
+class CommandError(ScanHDError):
+    """A service command that cannot do what it was asked."""
+
+
+def add_service_commands(commands: Any) -> None:
+    serve = commands.add_parser("serve", help="run the HTTP service (first start trains a model)")
+    serve.add_argument("--host", help="address to bind (default 127.0.0.1, SCANHD_HOST)")
+    serve.add_argument("--port", type=int, help="port (default 8000, SCANHD_PORT)")
+    serve.add_argument("--workers", type=int, help="worker processes (SCANHD_WORKERS)")
+    serve.add_argument("--quiet", action="store_true", help="no progress bars on first start")
+    serve.set_defaults(handler=_serve)
+
+    database = commands.add_parser("db", help="database schema")
+    database_commands = database.add_subparsers(required=True, metavar="ACTION")
+    database_upgrade = database_commands.add_parser("upgrade", help="migrate to the head revision")
+    database_upgrade.set_defaults(handler=_db_upgrade)
+
+    api_keys = commands.add_parser("keys", help="API keys")
+    key_commands = api_keys.add_subparsers(required=True, metavar="ACTION")
+    create = key_commands.add_parser("create", help="create a key and print it once")
+    create.add_argument("--role", required=True, choices=keys.ROLES)
+    create.add_argument("--name", required=True, help="who or what uses the key")
+    create.set_defaults(handler=_keys_create)
+    revoke = key_commands.add_parser("revoke", help="revoke a key")
+    revoke.add_argument("key", help="the key's prefix (see `keys list`) or its name")
+    revoke.set_defaults(handler=_keys_revoke)
+    listing = key_commands.add_parser("list", help="list keys (never their secrets)")
+    listing.set_defaults(handler=_keys_list)
+
+
+def _serve(arguments: argparse.Namespace) -> None:
+    for option in ("host", "port", "workers"):
+        value = getattr(arguments, option)
+        if value is not None:
+            os.environ[f"SCANHD_{option.upper()}"] = str(value)  # the workers read the same env
+    settings = _settings()
+    prepared = prepare(settings, progress=not arguments.quiet)
+    if prepared.admin_key is not None:
+        print(
+            f"admin API key (shown once, store it now): {prepared.admin_key}\n"
+            "create keys for cells and reviewers with `scanhd keys create --role R --name N`",
+            flush=True,
+        )
+    if settings.workers > 1:
+        metrics_dir = settings.data_dir / "metrics"
+        shutil.rmtree(metrics_dir, ignore_errors=True)
+        metrics_dir.mkdir(parents=True)
+        os.environ["PROMETHEUS_MULTIPROC_DIR"] = str(metrics_dir.resolve())
+    import uvicorn
+
+    uvicorn.run(
+        "app.main:create_app",
+        factory=True,
+        host=settings.host,
+        port=settings.port,
+        workers=settings.workers,
+        access_log=False,
+        log_config=UVICORN_LOG_CONFIG,
+    )
+
+
+UVICORN_LOG_CONFIG: dict[str, Any] = {
+    "version": 1,
+    "disable_existing_loggers": False,
+    "formatters": {"json": {"()": "app.observability.JsonFormatter"}},
+    "handlers": {"stderr": {"class": "logging.StreamHandler", "formatter": "json"}},
+    "loggers": {"uvicorn": {"handlers": ["stderr"], "level": "INFO", "propagate": False}},
+}
+
+
+def _db_upgrade(arguments: argparse.Namespace) -> None:
+    settings = _settings()
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    upgrade(settings.resolved_database_url())
+    print("database at the head revision")
+
+
+def _keys_create(arguments: argparse.Namespace) -> None:
+    with _session() as session:
+        row, plain = keys.create_key(session, arguments.role, arguments.name)
+        print(f"{plain}\n(role {row.role}, name {row.name}, prefix {row.prefix}; shown once)")
+
+
+def _keys_revoke(arguments: argparse.Namespace) -> None:
+    with _session() as session:
+        row = keys.revoke_key(session, arguments.key)
+        print(f"revoked key {row.prefix} ({row.name}, role {row.role})")
+
+
+def _keys_list(arguments: argparse.Namespace) -> None:
+    with _session() as session:
+        for row in session.query(ApiKey).order_by(ApiKey.id):
+            state = f"revoked {row.revoked_at:%Y-%m-%d}" if row.revoked_at else "active"
+            print(f"{row.prefix}  {row.role:<8}  {state:<18}  {row.name}")
+
+
+def _settings() -> Settings:
+    try:
+        return get_settings()
+    except ValueError as exc:
+        raise CommandError(f"invalid SCANHD_* setting: {exc}") from exc
+
+
+@contextmanager
+def _session() -> Iterator[Session]:
+    """A committed transaction on the configured database, after checking its schema."""
+    engine = make_engine(_settings().resolved_database_url())
+    try:
+        ensure_at_head(engine)
+        with transaction(session_factory(engine)) as session:
+            yield session
+    finally:
+        engine.dispose()

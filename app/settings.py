@@ -1,0 +1,65 @@
+"""The service's settings: one class, read from ``SCANHD_*`` environment variables."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from flywheel.store.database import sqlite_url
+
+
+class Settings(BaseSettings):
+    """Everything a deployment may change; each field is ``SCANHD_<FIELD NAME>``."""
+
+    model_config = SettingsConfigDict(env_prefix="SCANHD_", extra="ignore")
+
+    data_dir: Path = Path("var")
+    """Where photos, the embedding cache, the default world and (by default) the database live."""
+
+    database_url: str | None = None
+    """SQLAlchemy URL; empty means the SQLite file ``<data_dir>/scanhd.db``. For several replicas
+    or cells use PostgreSQL, e.g. ``postgresql+psycopg://scanhd:...@db:5432/scanhd``."""
+
+    encoder: Literal["lite", "clip"] = "lite"
+    """Embedding model: ``lite`` (MiniLM + photometric descriptor) or ``clip`` (open_clip)."""
+
+    clip_model: str | None = None
+    """open_clip architecture name or model-config JSON path (``clip`` only)."""
+
+    clip_checkpoint: Path | None = None
+    """Local open_clip weights file (``clip`` only); weights are never downloaded."""
+
+    host: str = "127.0.0.1"
+    """Address to bind; loopback unless the deployment says otherwise."""
+
+    port: int = Field(8000, ge=1, le=65535)
+    """TCP port."""
+
+    workers: int = Field(1, ge=1, le=64)
+    """uvicorn worker processes; each loads the active model."""
+
+    max_image_bytes: int = Field(10 * 1024 * 1024, ge=1024)
+    """Largest accepted photo upload; larger bodies get 413 before they are read."""
+
+    max_image_pixels: int = Field(40_000_000, ge=1)
+    """Largest accepted photo in pixels (guards against decompression bombs)."""
+
+    model_poll_seconds: float = Field(2.0, gt=0, le=5)
+    """How often each worker checks which model version is active."""
+
+    text_cache_size: int = Field(4096, ge=0)
+    """Instructions whose embeddings each worker keeps (cell instructions repeat)."""
+
+    log_level: str = "INFO"
+    """Level of the JSON log lines on stderr."""
+
+    def resolved_database_url(self) -> str:
+        return self.database_url or sqlite_url(self.data_dir / "scanhd.db")
+
+
+def get_settings() -> Settings:
+    """Read the settings from the environment (called by the app factory, not at import)."""
+    return Settings()

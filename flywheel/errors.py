@@ -1,0 +1,42 @@
+"""Errors of the flywheel's storage and services; they carry no HTTP status (see app.errors)."""
+
+from __future__ import annotations
+
+from scanhd.errors import ScanHDError
+
+
+class FlywheelError(ScanHDError):
+    """Base class of every error the flywheel raises on purpose."""
+
+
+class NotFoundError(FlywheelError):
+    """A record that does not exist (or is not visible to the caller)."""
+
+    def __init__(self, kind: str, identifier: object) -> None:
+        super().__init__(f"{kind} {identifier!s} does not exist")
+        self.kind = kind
+        self.identifier = identifier
+
+
+class InvalidInputError(FlywheelError):
+    """A value the flywheel refuses (an empty name, an unknown role)."""
+
+
+class ConflictError(FlywheelError):
+    """The request is valid but clashes with the current state (a lease, a running job)."""
+
+
+class AuthenticationError(FlywheelError):
+    """No API key, or one that is unknown or revoked."""
+
+
+class PermissionDeniedError(FlywheelError):
+    """A valid API key whose role may not do this."""
+
+
+class DatabaseNotReadyError(FlywheelError):
+    """The database cannot be reached or its schema is not the one this code expects."""
+
+
+class ModelUnavailableError(FlywheelError):
+    """No model version is active, or a version cannot be loaded."""

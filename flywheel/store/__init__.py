@@ -1,0 +1,1 @@
+"""Persistent state: SQLAlchemy models, the database connection, photos, keys and model versions."""

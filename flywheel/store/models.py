@@ -1,0 +1,189 @@
+"""The relational schema, as SQLAlchemy 2 typed models.
+
+The schema itself is created and changed only by the Alembic migrations in ``migrations/``;
+these classes must agree with the head revision (a test compares them).
+"""
+
+from __future__ import annotations
+
+import uuid
+from datetime import UTC, datetime
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    DateTime,
+    Float,
+    ForeignKey,
+    Integer,
+    LargeBinary,
+    String,
+    Text,
+    TypeDecorator,
+)
+from sqlalchemy.engine import Dialect
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+
+def utc_now() -> datetime:
+    return datetime.now(UTC)
+
+
+def new_id() -> str:
+    return uuid.uuid4().hex
+
+
+class UTCDateTime(TypeDecorator[datetime]):
+    """Timezone-aware UTC timestamps on every backend (SQLite keeps no zone of its own)."""
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        if value is not None and value.tzinfo is None:
+            raise ValueError("timestamps must be timezone-aware")
+        return None if value is None else value.astimezone(UTC)
+
+    def process_result_value(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        if value is None:
+            return None
+        return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class ApiKey(Base):
+    """An API key: only a hash of its secret is kept."""
+
+    __tablename__ = "api_keys"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    name: Mapped[str] = mapped_column(String(100))
+    role: Mapped[str] = mapped_column(String(20))
+    prefix: Mapped[str] = mapped_column(String(16), unique=True)
+    secret_sha256: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
+    revoked_at: Mapped[datetime | None] = mapped_column(UTCDateTime, default=None)
+
+
+class ModelVersion(Base):
+    """A trained model: its artifact bytes live here so every replica can load them."""
+
+    __tablename__ = "model_versions"
+
+    version: Mapped[str] = mapped_column(String(64), primary_key=True)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
+    parent: Mapped[str | None] = mapped_column(String(64), default=None)
+    encoder_name: Mapped[str] = mapped_column(String(50))
+    encoder_fingerprint: Mapped[str] = mapped_column(String(128))
+    profile_name: Mapped[str] = mapped_column(String(100))
+    samples: Mapped[int] = mapped_column(Integer)
+    metrics: Mapped[dict[str, Any]] = mapped_column(JSON)
+    note: Mapped[str | None] = mapped_column(Text, default=None)
+    artifact_sha256: Mapped[str] = mapped_column(String(64))
+    artifact: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)
+
+
+class ActiveModel(Base):
+    """The one row that names the serving version; activation updates only this row."""
+
+    __tablename__ = "active_model"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    version: Mapped[str] = mapped_column(ForeignKey("model_versions.version"))
+    activated_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
+    activated_by: Mapped[str] = mapped_column(String(100))
+
+
+class Photo(Base):
+    """A stored photo, addressed by the sha256 of its bytes (the file lives in the data dir)."""
+
+    __tablename__ = "photos"
+
+    sha256: Mapped[str] = mapped_column(String(64), primary_key=True)
+    media_type: Mapped[str] = mapped_column(String(50))
+    size_bytes: Mapped[int] = mapped_column(Integer)
+    width: Mapped[int] = mapped_column(Integer)
+    height: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
+
+
+class RecommendationRecord(Base):
+    """One answered ``/v1/recommend`` request."""
+
+    __tablename__ = "recommendations"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
+    api_key_id: Mapped[int] = mapped_column(ForeignKey("api_keys.id"))
+    cell_id: Mapped[str | None] = mapped_column(String(100), default=None)
+    # "<key id>:<cell id>:<client request id>", unique so a retried request finds its answer.
+    idempotency_key: Mapped[str | None] = mapped_column(String(400), unique=True, default=None)
+    photo_sha256: Mapped[str] = mapped_column(ForeignKey("photos.sha256"))
+    instruction: Mapped[str] = mapped_column(Text)
+    model_version: Mapped[str] = mapped_column(ForeignKey("model_versions.version"))
+    parameters: Mapped[dict[str, Any]] = mapped_column(JSON)
+    review_recommended: Mapped[bool] = mapped_column(Boolean)
+    latency_ms: Mapped[float] = mapped_column(Float)
+
+    feedback: Mapped[list[Feedback]] = relationship(
+        back_populates="recommendation", order_by="Feedback.created_at"
+    )
+
+
+class Feedback(Base):
+    """What a cell used after a recommendation and how the scan came out."""
+
+    __tablename__ = "feedback"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
+    recommendation_id: Mapped[str] = mapped_column(ForeignKey("recommendations.id"), index=True)
+    api_key_id: Mapped[int] = mapped_column(ForeignKey("api_keys.id"))
+    idempotency_key: Mapped[str | None] = mapped_column(String(400), unique=True, default=None)
+    parameters_used: Mapped[dict[str, Any]] = mapped_column(JSON)
+    outcome: Mapped[str] = mapped_column(String(20))
+    note: Mapped[str | None] = mapped_column(Text, default=None)
+    disagreements: Mapped[list[Any]] = mapped_column(JSON)
+    sample_id: Mapped[str] = mapped_column(ForeignKey("samples.id"))
+
+    recommendation: Mapped[RecommendationRecord] = relationship(back_populates="feedback")
+
+
+class Sample(Base):
+    """An instruction-observation-parameter triplet of the flywheel.
+
+    A revision is a new sample whose ``revises`` names the sample it replaces; nothing is
+    deleted, rejected samples stay.
+    """
+
+    __tablename__ = "samples"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
+    instruction: Mapped[str] = mapped_column(Text)
+    photo_sha256: Mapped[str] = mapped_column(ForeignKey("photos.sha256"), index=True)
+    parameters: Mapped[dict[str, Any]] = mapped_column(JSON)
+    slots: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    provenance: Mapped[str] = mapped_column(String(20))
+    key: Mapped[str | None] = mapped_column(String(200), index=True, default=None)
+    status: Mapped[str] = mapped_column(String(20), index=True)
+    revises: Mapped[str | None] = mapped_column(ForeignKey("samples.id"), default=None)
+    image_embedding: Mapped[bytes | None] = mapped_column(LargeBinary, default=None)
+
+
+class SampleEvent(Base):
+    """Audit trail: every change of a sample's status or content."""
+
+    __tablename__ = "sample_events"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    sample_id: Mapped[str] = mapped_column(ForeignKey("samples.id"), index=True)
+    at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
+    actor: Mapped[str] = mapped_column(String(100))
+    action: Mapped[str] = mapped_column(String(40))
+    changes: Mapped[dict[str, Any]] = mapped_column(JSON)
+    reason: Mapped[str | None] = mapped_column(Text, default=None)

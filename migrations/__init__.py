@@ -1,0 +1,1 @@
+"""Alembic migrations of the ScanHD database (applied with ``scanhd db upgrade``)."""
