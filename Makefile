@@ -5,7 +5,7 @@ SCANHD := $(VENV)/bin/scanhd
 export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
 
-.PHONY: install test lint train evaluate bench clean
+.PHONY: install test lint serve train evaluate bench clean
 
 $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
@@ -25,6 +25,10 @@ lint: install
 
 clean:
 	rm -rf $(VENV) var
+
+# The main job: migrate, train and activate a default model on first start, serve on 127.0.0.1:8000.
+serve: install
+	$(SCANHD) serve
 
 train: install
 	$(SCANHD) train --out models/default.scanhd

@@ -14,7 +14,7 @@ from flywheel.store.database import sqlite_url
 class Settings(BaseSettings):
     """Everything a deployment may change; each field is ``SCANHD_<FIELD NAME>``."""
 
-    model_config = SettingsConfigDict(env_prefix="SCANHD_", extra="ignore")
+    model_config = SettingsConfigDict(env_prefix="SCANHD_", extra="ignore", env_ignore_empty=True)
 
     data_dir: Path = Path("var")
     """Where photos, the embedding cache, the default world and (by default) the database live."""
