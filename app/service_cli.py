@@ -83,7 +83,15 @@ def _serve(arguments: argparse.Namespace) -> None:
         workers=settings.workers,
         access_log=False,
         log_config=UVICORN_LOG_CONFIG,
+        timeout_worker_healthcheck=WORKER_HEALTHCHECK_S,
     )
+
+
+WORKER_HEALTHCHECK_S = 60
+"""How long the supervisor waits for a worker to answer its ping. A spawned worker re-imports
+the ``scanhd`` command line (torch, the evaluation, the encoders) before it can answer, which
+takes over uvicorn's default 5 s on a busy 2-core machine: the supervisor then killed and
+respawned every worker in a loop."""
 
 
 UVICORN_LOG_CONFIG: dict[str, Any] = {
