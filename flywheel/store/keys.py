@@ -70,7 +70,7 @@ def authenticate(session: Session, plain: str | None) -> Caller:
     """The caller behind a plain key; unknown, malformed or revoked keys are refused alike."""
     if not plain:
         raise AuthenticationError("an API key is required in the X-API-Key header")
-    parts = plain.split("_")
+    parts = plain.split("_", 2)  # the secret is URL-safe base64, which may hold "_"
     if len(parts) != 3 or parts[0] != KEY_PREFIX:
         raise AuthenticationError("the API key is not valid")
     row = session.scalar(select(ApiKey).where(ApiKey.prefix == parts[1]))
