@@ -3,8 +3,6 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from scanhd.profile import SensorProfile, load_profile
-
 
 @dataclass(frozen=True)
 class Embeddings:
@@ -39,11 +37,6 @@ def make_embeddings(n: int, seed: int, noise: float = 0.3) -> Embeddings:
         axis=1,
     ).astype(np.int64)
     return Embeddings(images.astype(np.float32), texts.astype(np.float32), targets)
-
-
-@pytest.fixture(scope="session")
-def profile() -> SensorProfile:
-    return load_profile()
 
 
 @pytest.fixture(scope="session")

@@ -1,28 +1,21 @@
-import io
 from pathlib import Path
 
 import pytest
-from PIL import Image
 
 from scanhd.errors import ImageError
 from scanhd.images import decode_image, read_image
-
-
-def _encoded(fmt: str, size: tuple[int, int] = (64, 48), mode: str = "RGB") -> bytes:
-    buffer = io.BytesIO()
-    Image.new(mode, size, (120, 30, 200) if mode == "RGB" else 128).save(buffer, format=fmt)
-    return buffer.getvalue()
+from tests.photos import encoded
 
 
 @pytest.mark.parametrize("fmt", ["JPEG", "PNG", "BMP", "TIFF"])
 def test_accepted_formats_decode_to_rgb(fmt: str) -> None:
-    image = decode_image(_encoded(fmt))
+    image = decode_image(encoded(fmt))
     assert image.mode == "RGB"
     assert image.size == (64, 48)
 
 
 def test_greyscale_is_converted_not_refused() -> None:
-    assert decode_image(_encoded("PNG", mode="L")).mode == "RGB"
+    assert decode_image(encoded("PNG", mode="L")).mode == "RGB"
 
 
 @pytest.mark.parametrize(
@@ -30,8 +23,8 @@ def test_greyscale_is_converted_not_refused() -> None:
     [
         (b"", "empty"),
         (b"this is not an image at all", "unsupported_format"),
-        (_encoded("GIF"), "unsupported_format"),
-        (_encoded("JPEG")[:200], "corrupt"),
+        (encoded("GIF"), "unsupported_format"),
+        (encoded("JPEG")[:200], "corrupt"),
     ],
 )
 def test_bad_photos_are_refused_with_a_reason(data: bytes, reason: str) -> None:
@@ -42,7 +35,7 @@ def test_bad_photos_are_refused_with_a_reason(data: bytes, reason: str) -> None:
 
 
 def test_size_and_pixel_limits() -> None:
-    data = _encoded("PNG", size=(100, 100))
+    data = encoded("PNG", size=(100, 100))
     with pytest.raises(ImageError) as caught:
         decode_image(data, max_bytes=len(data) - 1)
     assert caught.value.reason == "too_large"
