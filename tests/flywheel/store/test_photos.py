@@ -1,0 +1,50 @@
+import hashlib
+from pathlib import Path
+
+import pytest
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session, sessionmaker
+
+from flywheel.errors import NotFoundError
+from flywheel.store.database import transaction
+from flywheel.store.models import Photo
+from flywheel.store.photos import PhotoStore
+from scanhd.images import decode_image
+from tests.photos import encoded
+
+
+@pytest.mark.parametrize(("fmt", "extension"), [("JPEG", "jpg"), ("PNG", "png"), ("TIFF", "tiff")])
+def test_a_photo_is_stored_under_the_sha256_of_its_bytes(
+    sessions: sessionmaker[Session], tmp_path: Path, fmt: str, extension: str
+) -> None:
+    store = PhotoStore(tmp_path / "photos")
+    data = encoded(fmt, size=(40, 30))
+    with transaction(sessions) as session:
+        sha256 = store.put(session, data, decode_image(data), fmt)
+    assert sha256 == hashlib.sha256(data).hexdigest()
+    path = tmp_path / "photos" / sha256[:2] / f"{sha256}.{extension}"
+    assert path.read_bytes() == data
+    with sessions() as session:
+        row = session.get(Photo, sha256)
+        assert row is not None
+        assert (row.width, row.height, row.size_bytes) == (40, 30, len(data))
+        assert store.read(session, sha256) == (data, row.media_type)
+
+
+def test_the_same_photo_is_kept_once(sessions: sessionmaker[Session], tmp_path: Path) -> None:
+    store = PhotoStore(tmp_path / "photos")
+    data = encoded("PNG")
+    for _ in range(2):
+        with transaction(sessions) as session:
+            store.put(session, data, decode_image(data), "PNG")
+    with sessions() as session:
+        assert session.scalar(select(func.count()).select_from(Photo)) == 1
+    files = [path for path in (tmp_path / "photos").rglob("*") if path.is_file()]
+    assert len(files) == 1
+
+
+def test_reading_an_unknown_photo_is_not_found(
+    sessions: sessionmaker[Session], tmp_path: Path
+) -> None:
+    with sessions() as session, pytest.raises(NotFoundError):
+        PhotoStore(tmp_path).read(session, "0" * 64)
