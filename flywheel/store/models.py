@@ -173,6 +173,11 @@ class Sample(Base):
     status: Mapped[str] = mapped_column(String(20), index=True)
     revises: Mapped[str | None] = mapped_column(ForeignKey("samples.id"), default=None)
     image_embedding: Mapped[bytes | None] = mapped_column(LargeBinary, default=None)
+    object_id: Mapped[str | None] = mapped_column(String(100), default=None)
+    view: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    # "holdout" samples score candidate models and are never learned.
+    split: Mapped[str] = mapped_column(String(10), default="train", server_default="train")
+    checks: Mapped[list[Any] | None] = mapped_column(JSON, default=None)
 
 
 class SampleEvent(Base):
@@ -187,3 +192,89 @@ class SampleEvent(Base):
     action: Mapped[str] = mapped_column(String(40))
     changes: Mapped[dict[str, Any]] = mapped_column(JSON)
     reason: Mapped[str | None] = mapped_column(Text, default=None)
+
+
+class ReviewItem(Base):
+    """A sample waiting for an expert, with why it is here and who holds it."""
+
+    __tablename__ = "review_items"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
+    # A live recommendation flagged for review has no sample until a reviewer labels it.
+    sample_id: Mapped[str | None] = mapped_column(ForeignKey("samples.id"), index=True)
+    recommendation_id: Mapped[str | None] = mapped_column(
+        ForeignKey("recommendations.id"), default=None
+    )
+    source: Mapped[str] = mapped_column(String(20))
+    priority: Mapped[int] = mapped_column(Integer, index=True)
+    uncertainty: Mapped[float] = mapped_column(Float)
+    reasons: Mapped[list[Any]] = mapped_column(JSON)
+    suggestion: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    round: Mapped[int] = mapped_column(Integer, default=0)
+    status: Mapped[str] = mapped_column(String(20), index=True)
+    claimed_by: Mapped[str | None] = mapped_column(String(100), default=None)
+    lease_expires_at: Mapped[datetime | None] = mapped_column(UTCDateTime, default=None)
+    closed_at: Mapped[datetime | None] = mapped_column(UTCDateTime, default=None)
+
+
+class Verdict(Base):
+    """A reviewer's decision on an item, with the structured feedback behind it."""
+
+    __tablename__ = "verdicts"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
+    item_id: Mapped[str] = mapped_column(ForeignKey("review_items.id"), index=True)
+    sample_id: Mapped[str | None] = mapped_column(ForeignKey("samples.id"))
+    reviewer: Mapped[str] = mapped_column(String(100))
+    decision: Mapped[str] = mapped_column(String(20))
+    parameters: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    instruction: Mapped[str | None] = mapped_column(Text, default=None)
+    feedback: Mapped[list[Any]] = mapped_column(JSON)
+    revision_id: Mapped[str | None] = mapped_column(ForeignKey("samples.id"), default=None)
+
+
+class Contribution(Base):
+    """A sample learned into (or unlearned from) a model version.
+
+    ``weights`` are the ``P`` update weights ``partial_fit`` recorded, which unlearning
+    subtracts again; ``None`` marks a sample learned inside a full fit, which only a full
+    retrain can take out.
+    """
+
+    __tablename__ = "contributions"
+
+    sample_id: Mapped[str] = mapped_column(ForeignKey("samples.id"), primary_key=True)
+    model_version: Mapped[str] = mapped_column(
+        ForeignKey("model_versions.version"), primary_key=True
+    )
+    action: Mapped[str] = mapped_column(String(10))
+    weights: Mapped[list[Any] | None] = mapped_column(JSON, default=None)
+
+
+class RetrainJob(Base):
+    """One retraining run: incremental or full, its candidate and whether it was promoted."""
+
+    __tablename__ = "retrain_jobs"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    started_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
+    finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime, default=None)
+    kind: Mapped[str] = mapped_column(String(20))
+    started_by: Mapped[str] = mapped_column(String(100))
+    status: Mapped[str] = mapped_column(String(20), index=True)
+    parent_version: Mapped[str | None] = mapped_column(String(64), default=None)
+    candidate_version: Mapped[str | None] = mapped_column(String(64), default=None)
+    promoted: Mapped[bool] = mapped_column(Boolean, default=False)
+    report: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+
+
+class Lease(Base):
+    """A named lock with an expiry, shared by every replica through the database."""
+
+    __tablename__ = "leases"
+
+    name: Mapped[str] = mapped_column(String(50), primary_key=True)
+    holder: Mapped[str | None] = mapped_column(String(100), default=None)
+    expires_at: Mapped[datetime | None] = mapped_column(UTCDateTime, default=None)

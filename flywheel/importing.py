@@ -1,0 +1,109 @@
+"""Bringing a dataset (the default world, or a plant's manifest) into the triplet store.
+
+Photos are stored content-addressed, embeddings are kept with each sample, a fixed share of
+keys becomes the held-out set that scores candidate models, and every sample goes through the
+consistency checks: passing ones become canonical, failing ones wait for a reviewer.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy.orm import Session, sessionmaker
+from tqdm import tqdm
+
+from flywheel.review.routing import route_checked
+from flywheel.store import samples
+from flywheel.store.database import transaction
+from flywheel.store.models import Contribution, Sample
+from flywheel.store.photos import PhotoStore
+from scanhd.dataset import Dataset
+from scanhd.encoders.base import FloatArray
+from scanhd.images import decode_image, image_format, read_image_bytes
+from scanhd.splits import key_split
+
+CheckBatch = Callable[[Sequence[Sample], FloatArray], list[list[dict[str, Any]]]]
+"""Consistency checks over stored samples and their image embeddings ``(n, d_o)``: each
+sample's results as JSON ``{name, passed, reason, score}``."""
+
+HOLDOUT_SHARE = 0.1
+
+
+@dataclass(frozen=True)
+class ImportSummary:
+    samples: int
+    canonical: int
+    needs_review: int
+    holdout: int
+
+
+def import_dataset(
+    sessions: sessionmaker[Session],
+    photos: PhotoStore,
+    dataset: Dataset,
+    image_embeddings: FloatArray,
+    *,
+    provenance: str,
+    actor: str,
+    check: CheckBatch | None = None,
+    learned_by: str | None = None,
+    holdout_share: float = HOLDOUT_SHARE,
+    seed: int = 0,
+    progress: bool = True,
+) -> ImportSummary:
+    """Store every sample of ``dataset``; ``learned_by`` names a model already trained on it.
+
+    ``image_embeddings`` ``(n, d_o)`` are the dataset's photo embeddings in sample order.
+    """
+    keys = dataset.column("key")
+    _, holdout_rows = key_split(keys, holdout_share, seed)
+    holdout = {keys[i] for i in holdout_rows}
+    stored: list[Sample] = []
+    with transaction(sessions) as session:
+        for index, item in enumerate(
+            tqdm(dataset.samples, desc="import", unit="sample", disable=not progress)
+        ):
+            data = read_image_bytes(item.image)
+            sha256 = photos.put(session, data, decode_image(data), image_format(data))
+            row = samples.add_sample(
+                session,
+                samples.SampleInput(
+                    instruction=item.instruction,
+                    photo_sha256=sha256,
+                    parameters=dict(item.parameters),
+                    provenance=provenance,
+                    slots=dict(item.slots),
+                    key=item.key,
+                    object_id=item.object,
+                    view={
+                        "position": item.position,
+                        "rotation": item.rotation,
+                        "lighting": item.lighting,
+                    },
+                    split="holdout" if item.key in holdout else "train",
+                    image_embedding=image_embeddings[index].tobytes(),
+                ),
+                actor=actor,
+                reason=f"imported from {dataset.root} ({item.id})",
+            )
+            stored.append(row)
+        if learned_by is not None:
+            session.add_all(
+                Contribution(sample_id=row.id, model_version=learned_by, action="learned")
+                for row in stored
+                if row.split == "train"
+            )
+        results = check(stored, image_embeddings) if check is not None else None
+        canonical = needs_review = 0
+        for index, row in enumerate(stored):
+            if results is None:
+                continue
+            if route_checked(session, row, results[index], actor=actor) is None:
+                canonical += 1
+            else:
+                needs_review += 1
+    return ImportSummary(
+        len(stored), canonical, needs_review, sum(r.split == "holdout" for r in stored)
+    )

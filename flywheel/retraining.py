@@ -1,0 +1,293 @@
+"""Retraining the memories into candidate model versions, promoted only if no worse.
+
+Incremental: newly canonical samples are added with ``partial_fit`` (no full retrain) and
+rejected samples that had been learned incrementally are unlearned with the weights recorded
+when they were learned. Full: a fresh fit on every canonical training sample. Either way the
+candidate is scored on the fixed held-out samples beside its parent, and becomes active only if
+its average Exact is at most ``tolerance_points`` lower; otherwise it stays inactive with its
+report. One retrain runs at a time across every replica (a database lease).
+"""
+
+from __future__ import annotations
+
+import logging
+import uuid
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from datetime import timedelta
+from typing import Any, Literal
+
+import numpy as np
+from sqlalchemy import select
+from sqlalchemy.orm import Session, sessionmaker
+
+from flywheel.errors import ConflictError, ModelUnavailableError
+from flywheel.store import leases, versions
+from flywheel.store.database import transaction
+from flywheel.store.models import Contribution, RetrainJob, Sample, utc_now
+from flywheel.store.photos import PhotoStore
+from scanhd import artifact
+from scanhd.encoders.base import Encoder, FloatArray
+from scanhd.images import decode_image
+from scanhd.metrics import parameter_metrics
+from scanhd.profile import SensorProfile
+from scanhd.recommender import ScanHDRecommender
+from scanhd.training import TrainingConfig
+
+logger = logging.getLogger("scanhd.retrain")
+
+RETRAIN_LEASE = "retrain"
+Kind = Literal["incremental", "full"]
+
+
+@dataclass(frozen=True)
+class RetrainPolicy:
+    tolerance_points: float = 0.5
+    """Largest drop of held-out average Exact that still promotes the candidate."""
+    lease: timedelta = timedelta(minutes=30)
+    """How long a crashed retrain keeps others from starting."""
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Stored samples with their embeddings and level indices."""
+
+    ids: list[str]
+    images: FloatArray
+    texts: FloatArray
+    targets: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+class Retrainer:
+    """Runs retrains against the store; ``on_promote`` lets the serving process swap at once."""
+
+    def __init__(
+        self,
+        sessions: sessionmaker[Session],
+        encoder: Encoder,
+        profile: SensorProfile,
+        photos: PhotoStore,
+        policy: RetrainPolicy | None = None,
+        on_promote: Callable[[str], None] | None = None,
+    ) -> None:
+        self._sessions = sessions
+        self._encoder = encoder
+        self._profile = profile
+        self._photos = photos
+        self._policy = policy or RetrainPolicy()
+        self._on_promote = on_promote
+
+    def running(self) -> str | None:
+        """Who holds the retrain lease, if a retrain is running anywhere."""
+        return leases.held(self._sessions, RETRAIN_LEASE)
+
+    def run(self, kind: Kind, actor: str) -> RetrainJob:
+        """Retrain now; :class:`ConflictError` if another retrain is running."""
+        holder = f"{actor}:{uuid.uuid4().hex[:8]}"
+        if not leases.acquire(self._sessions, RETRAIN_LEASE, holder, self._policy.lease):
+            raise ConflictError(f"a retrain is already running ({self.running()})")
+        try:
+            with transaction(self._sessions) as session:
+                job = RetrainJob(kind=kind, started_by=actor, status="running", report={})
+                session.add(job)
+            try:
+                report, candidate, promoted = self._retrain(kind)
+                status = "promoted" if promoted else "rejected"
+            except Exception as exc:
+                logger.exception("retrain failed")
+                report, candidate, promoted, status = {"error": str(exc)}, None, False, "failed"
+            with transaction(self._sessions) as session:
+                row = session.get(RetrainJob, job.id)
+                assert row is not None
+                row.status, row.report, row.promoted = status, report, promoted
+                row.parent_version = report.get("parent")
+                row.candidate_version, row.finished_at = candidate, utc_now()
+                job = row
+        finally:
+            leases.release(self._sessions, RETRAIN_LEASE, holder)
+        if promoted and candidate is not None and self._on_promote is not None:
+            self._on_promote(candidate)
+        return job
+
+    def _retrain(self, kind: Kind) -> tuple[dict[str, Any], str | None, bool]:
+        with self._sessions() as session:
+            parent_version = versions.active_version(session)
+            if parent_version is None:
+                raise ModelUnavailableError("no active model to retrain from")
+            parent_bytes = versions.get_version(session, parent_version, with_artifact=True)
+            parent_data = parent_bytes.artifact
+            lineage = _lineage(session, parent_version)
+        parent = artifact.load(
+            parent_data, encoder_fingerprint=self._encoder.fingerprint(), profile=self._profile
+        )
+        holdout = self._batch(Sample.split == "holdout")
+        if kind == "incremental":
+            candidate, changes, weights = self._incremental(parent_data, lineage)
+        else:
+            candidate, changes, weights = self._full(parent.recommender)
+        if candidate is None:
+            return {"parent": parent_version, "changes": changes, "skipped": True}, None, False
+        before = self._score(parent.recommender, holdout)
+        after = self._score(candidate, holdout)
+        promoted = after >= before - self._policy.tolerance_points
+        metrics = {
+            "holdout": {"samples": len(holdout), "parent": before, "candidate": after},
+            "changes": changes,
+            "kind": kind,
+        }
+        manifest = artifact.build_manifest(
+            candidate,
+            encoder_name=self._encoder.name,
+            encoder_fingerprint=self._encoder.fingerprint(),
+            image_dim=self._encoder.image_dim,
+            text_dim=self._encoder.text_dim,
+            data_hash=parent.manifest["training"]["data_hash"],
+            samples=int(parent.manifest["training"]["samples"]) + changes["learned"],
+            metrics={**parent.manifest.get("metrics", {}), "retrain": metrics},
+            parent=parent_version,
+        )
+        version = str(manifest["version"])
+        with transaction(self._sessions) as session:
+            note = f"{kind} retrain of {parent_version}: " + (
+                f"held-out average Exact {before:.1f} -> {after:.1f}"
+            )
+            versions.add_version(session, artifact.to_bytes(candidate, manifest), manifest, note)
+            for sample_id, action, recorded in weights:
+                session.add(
+                    Contribution(
+                        sample_id=sample_id,
+                        model_version=version,
+                        action=action,
+                        weights=recorded,
+                    )
+                )
+            if promoted:
+                versions.set_active(session, version, "retrain")
+        report = {"parent": parent_version, **metrics, "promoted": promoted, "version": version}
+        return report, version, promoted
+
+    def _incremental(
+        self, parent_data: bytes, lineage: list[str]
+    ) -> tuple[ScanHDRecommender | None, dict[str, int], list[tuple[str, str, Any]]]:
+        with self._sessions() as session:
+            state = _learned_state(session, lineage)
+        learned = {sid for sid, (action, _) in state.items() if action == "learned"}
+        new = self._batch(Sample.status == "canonical", Sample.split == "train", exclude=learned)
+        gone_ids = self._rejected(learned)
+        removable = [sid for sid in gone_ids if state[sid][1] is not None]
+        changes = {
+            "learned": len(new),
+            "unlearned": len(removable),
+            "needs_full_retrain": len(gone_ids) - len(removable),
+        }
+        if not len(new) and not removable:
+            return None, changes, []
+        candidate = artifact.load(parent_data, profile=self._profile).recommender
+        recorded: list[tuple[str, str, Any]] = []
+        if removable:
+            gone = self._batch(Sample.id.in_(removable))
+            order = [gone.ids.index(sid) for sid in removable]
+            weights = np.asarray([state[sid][1] for sid in removable], dtype=np.float32)
+            candidate.unlearn(gone.images[order], gone.texts[order], gone.targets[order], weights)
+            recorded += [(sid, "unlearned", None) for sid in removable]
+        if len(new):
+            weights = candidate.partial_fit(new.images, new.texts, new.targets)
+            recorded += [
+                (sid, "learned", [float(w) for w in row])
+                for sid, row in zip(new.ids, weights, strict=True)
+            ]
+        return candidate, changes, recorded
+
+    def _full(
+        self, parent: ScanHDRecommender
+    ) -> tuple[ScanHDRecommender | None, dict[str, int], list[tuple[str, str, Any]]]:
+        data = self._batch(Sample.status == "canonical", Sample.split == "train")
+        if not len(data):
+            return None, {"learned": 0, "unlearned": 0, "needs_full_retrain": 0}, []
+        hyper = parent.hyperparameters()
+        config = TrainingConfig(**{k: hyper[k] for k in asdict(TrainingConfig()) if k in hyper})
+        candidate = config.recommender(self._profile).fit(data.images, data.texts, data.targets)
+        candidate.review_thresholds_ = parent.review_thresholds_
+        changes = {"learned": len(data), "unlearned": 0, "needs_full_retrain": 0}
+        return candidate, changes, [(sid, "learned", None) for sid in data.ids]
+
+    def _rejected(self, learned: set[str]) -> list[str]:
+        if not learned:
+            return []
+        with self._sessions() as session:
+            rows = session.scalars(
+                select(Sample.id).where(Sample.status == "rejected", Sample.id.in_(learned))
+            ).all()
+        return list(rows)
+
+    def _batch(self, *conditions: Any, exclude: set[str] | None = None) -> Batch:
+        with self._sessions() as session:
+            rows = [
+                row
+                for row in session.scalars(select(Sample).where(*conditions).order_by(Sample.id))
+                if exclude is None or row.id not in exclude
+            ]
+            images = self._image_embeddings(session, rows)
+        texts = (
+            self._encoder.encode_texts([row.instruction for row in rows])
+            if rows
+            else np.zeros((0, self._encoder.text_dim), dtype=np.float32)
+        )
+        targets = np.asarray(
+            [list(self._profile.encode(row.parameters).values()) for row in rows], dtype=np.int64
+        ).reshape(len(rows), len(self._profile.parameters))
+        return Batch([row.id for row in rows], images, texts, targets)
+
+    def _image_embeddings(self, session: Session, rows: list[Sample]) -> FloatArray:
+        """Stored photo embeddings, computed (and kept) for samples that have none yet."""
+        missing = [row for row in rows if row.image_embedding is None]
+        for row in missing:
+            data, _ = self._photos.read(session, row.photo_sha256)
+            embedding = self._encoder.encode_images([decode_image(data)])[0]
+            row.image_embedding = embedding.astype(np.float32).tobytes()
+        if missing:
+            session.commit()
+        dim = self._encoder.image_dim
+        if not rows:
+            return np.zeros((0, dim), dtype=np.float32)
+        return np.stack(
+            [np.frombuffer(row.image_embedding or b"", dtype=np.float32) for row in rows]
+        )
+
+    def _score(self, recommender: ScanHDRecommender, holdout: Batch) -> float:
+        if not len(holdout):
+            return 0.0
+        predicted = recommender.predict(holdout.images, holdout.texts)
+        metrics = parameter_metrics(self._profile, holdout.targets, predicted)
+        return round(float(metrics["average"]["exact"]), 3)
+
+
+def _lineage(session: Session, version: str) -> list[str]:
+    """``version`` and its ancestors, newest first."""
+    chain: list[str] = []
+    current: str | None = version
+    while current is not None and current not in chain:
+        chain.append(current)
+        current = versions.get_version(session, current).parent
+    return chain
+
+
+def _learned_state(
+    session: Session, lineage: list[str]
+) -> dict[str, tuple[str, list[float] | None]]:
+    """Per sample, its latest action along the lineage and the weights it was learned with."""
+    rank = {version: index for index, version in enumerate(lineage)}
+    rows = session.scalars(
+        select(Contribution).where(Contribution.model_version.in_(lineage))
+    ).all()
+    state: dict[str, tuple[str, list[float] | None]] = {}
+    best: dict[str, int] = {}
+    for row in rows:
+        position = rank[row.model_version]
+        if row.sample_id not in best or position < best[row.sample_id]:
+            best[row.sample_id] = position
+            state[row.sample_id] = (row.action, row.weights)
+    return state

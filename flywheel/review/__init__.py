@@ -1,0 +1,1 @@
+"""Expert review: the queue, verdicts, and the refiner's suggestions."""

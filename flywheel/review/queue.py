@@ -1,0 +1,168 @@
+"""The expert review queue: items, leases, and the order reviewers see them in.
+
+An item is claimed with a lease; the claim is one conditional UPDATE, so on SQLite and
+PostgreSQL alike two reviewers can never hold the same item. An expired lease returns the item
+to the queue without anyone releasing it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from typing import Any
+
+from sqlalchemy import and_, func, or_, select, update
+from sqlalchemy.orm import Session
+
+from flywheel.errors import ConflictError, NotFoundError
+from flywheel.store.models import ReviewItem, utc_now
+
+DEFAULT_LEASE = timedelta(minutes=15)
+
+PRIORITY = {"feedback": 30, "check": 20, "live": 10}
+"""Base priority by source: a scan that went wrong first, then failing checks, then doubts."""
+
+
+@dataclass(frozen=True)
+class QueuePage:
+    items: list[ReviewItem]
+    count: int
+
+
+def enqueue(
+    session: Session,
+    *,
+    source: str,
+    reasons: list[dict[str, Any]],
+    uncertainty: float,
+    sample_id: str | None = None,
+    recommendation_id: str | None = None,
+    suggestion: dict[str, Any] | None = None,
+    round_: int = 0,
+) -> ReviewItem:
+    """Queue a sample (or a live recommendation) for review, once per open item."""
+    if (sample_id is None) == (recommendation_id is None):
+        raise ValueError("an item is about exactly one sample or one recommendation")
+    existing = session.scalar(
+        select(ReviewItem).where(
+            ReviewItem.status != "done",
+            ReviewItem.sample_id == sample_id
+            if sample_id is not None
+            else ReviewItem.recommendation_id == recommendation_id,
+        )
+    )
+    if existing is not None:
+        existing.reasons = [*existing.reasons, *reasons]
+        existing.priority = max(existing.priority, _priority(source, reasons))
+        existing.uncertainty = max(existing.uncertainty, uncertainty)
+        return existing
+    item = ReviewItem(
+        sample_id=sample_id,
+        recommendation_id=recommendation_id,
+        source=source,
+        priority=_priority(source, reasons),
+        uncertainty=float(uncertainty),
+        reasons=reasons,
+        suggestion=suggestion,
+        round=round_,
+        status="open",
+    )
+    session.add(item)
+    session.flush()
+    return item
+
+
+def _priority(source: str, reasons: list[dict[str, Any]]) -> int:
+    return PRIORITY[source] + len(reasons)
+
+
+def _available(now: datetime) -> Any:
+    return or_(
+        ReviewItem.status == "open",
+        and_(ReviewItem.status == "claimed", ReviewItem.lease_expires_at < now),
+    )
+
+
+def list_queue(session: Session, *, limit: int = 50, offset: int = 0) -> QueuePage:
+    """Items a reviewer may claim now, by priority, then uncertainty, then age."""
+    now = utc_now()
+    available = _available(now)
+    count = session.scalar(select(func.count()).select_from(ReviewItem).where(available)) or 0
+    items = session.scalars(
+        select(ReviewItem)
+        .where(available)
+        .order_by(ReviewItem.priority.desc(), ReviewItem.uncertainty.desc(), ReviewItem.created_at)
+        .limit(limit)
+        .offset(offset)
+    ).all()
+    return QueuePage(list(items), count)
+
+
+def get_item(session: Session, item_id: str) -> ReviewItem:
+    item = session.get(ReviewItem, item_id)
+    if item is None:
+        raise NotFoundError("review item", item_id)
+    return item
+
+
+def claim(
+    session: Session, item_id: str, reviewer: str, lease: timedelta = DEFAULT_LEASE
+) -> ReviewItem:
+    """Take the item for ``lease``; refused with :class:`ConflictError` if someone holds it.
+
+    Claiming an item one already holds renews the lease.
+    """
+    now = utc_now()
+    result = session.execute(
+        update(ReviewItem)
+        .where(
+            ReviewItem.id == item_id,
+            or_(
+                _available(now),
+                and_(ReviewItem.status == "claimed", ReviewItem.claimed_by == reviewer),
+            ),
+        )
+        .values(status="claimed", claimed_by=reviewer, lease_expires_at=now + lease)
+        .execution_options(synchronize_session=False)
+    )
+    item = get_item(session, item_id)
+    session.refresh(item)
+    if result.rowcount != 1:  # type: ignore[attr-defined]
+        if item.status == "done":
+            raise ConflictError(f"review item {item_id} is already decided")
+        raise ConflictError(f"review item {item_id} is claimed by {item.claimed_by}")
+    return item
+
+
+def holding(session: Session, item_id: str, reviewer: str) -> ReviewItem:
+    """The item, if ``reviewer`` holds an unexpired claim on it; else :class:`ConflictError`."""
+    item = get_item(session, item_id)
+    if item.status == "done":
+        raise ConflictError(f"review item {item_id} is already decided")
+    expired = item.lease_expires_at is not None and item.lease_expires_at < utc_now()
+    if item.status != "claimed" or item.claimed_by != reviewer or expired:
+        raise ConflictError(f"review item {item_id} is not claimed by {reviewer}; claim it first")
+    return item
+
+
+def release(session: Session, item_id: str, reviewer: str) -> ReviewItem:
+    """Give the item back to the queue (a skip)."""
+    item = holding(session, item_id, reviewer)
+    item.status, item.claimed_by, item.lease_expires_at = "open", None, None
+    session.flush()
+    return item
+
+
+def close(session: Session, item: ReviewItem) -> None:
+    item.status, item.closed_at, item.lease_expires_at = "done", utc_now(), None
+    session.flush()
+
+
+def depth(session: Session) -> int:
+    """Items not yet decided (open or claimed)."""
+    return (
+        session.scalar(
+            select(func.count()).select_from(ReviewItem).where(ReviewItem.status != "done")
+        )
+        or 0
+    )

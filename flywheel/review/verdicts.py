@@ -1,0 +1,161 @@
+"""A reviewer's verdict: accept, revise or reject, with structured feedback (the paper's
+``Delta_fb``), and what it does to the sample.
+
+A revision goes back through the consistency checks; it becomes canonical when it passes and
+returns to the queue (one round further) when it does not, until the round limit rejects it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from flywheel.errors import InvalidInputError
+from flywheel.review import queue
+from flywheel.review.routing import route_checked
+from flywheel.store import samples
+from flywheel.store.models import RecommendationRecord, ReviewItem, Sample, Verdict
+from scanhd.profile import SensorProfile
+from scanhd.validation import check_instruction
+
+DECISIONS = ("accept", "revise", "reject")
+CRITERIA = ("instruction", "appearance", "cross_view", "physical", "parameters", "other")
+DEFAULT_ROUND_LIMIT = 3
+
+CheckSample = Callable[[Session, Sample], list[dict[str, Any]]]
+"""Runs the consistency checks on a stored sample; returns every check's result as JSON."""
+
+
+@dataclass(frozen=True)
+class FeedbackNote:
+    criterion: str
+    note: str
+
+
+@dataclass(frozen=True)
+class VerdictInput:
+    decision: str
+    parameters: dict[str, Any] | None = None
+    instruction: str | None = None
+    feedback: tuple[FeedbackNote, ...] = ()
+
+
+@dataclass(frozen=True)
+class VerdictOutcome:
+    verdict: Verdict
+    sample: Sample | None
+    """The sample as it now stands: the accepted one, the revision, or the rejected one."""
+    requeued: ReviewItem | None
+
+
+def decide(
+    session: Session,
+    item_id: str,
+    reviewer: str,
+    verdict: VerdictInput,
+    *,
+    profile: SensorProfile,
+    check_sample: CheckSample,
+    round_limit: int = DEFAULT_ROUND_LIMIT,
+) -> VerdictOutcome:
+    """Apply a verdict to an item the reviewer holds (else :class:`ConflictError`)."""
+    _validate(verdict, profile)
+    item = queue.holding(session, item_id, reviewer)
+    sample = _subject(session, item, verdict, reviewer)
+    requeued = None
+    note = "; ".join(f"{entry.criterion}: {entry.note}" for entry in verdict.feedback) or None
+    reason = f"review {verdict.decision} by {reviewer}" + (f" ({note})" if note else "")
+    revision_id = None
+    if verdict.decision == "accept":
+        samples.set_status(session, sample, "canonical", actor=reviewer, reason=reason)
+    elif verdict.decision == "reject":
+        samples.set_status(session, sample, "rejected", actor=reviewer, reason=reason)
+    else:
+        sample = samples.revise(
+            session,
+            sample,
+            parameters=verdict.parameters,
+            instruction=verdict.instruction,
+            actor=reviewer,
+            reason=reason,
+        )
+        revision_id = sample.id
+        requeued = recheck(
+            session,
+            sample,
+            check_sample,
+            actor=reviewer,
+            round_=item.round + 1,
+            round_limit=round_limit,
+        )
+    row = Verdict(
+        item_id=item.id,
+        sample_id=item.sample_id or (sample.id if sample is not None else None),
+        reviewer=reviewer,
+        decision=verdict.decision,
+        parameters=verdict.parameters,
+        instruction=verdict.instruction,
+        feedback=[{"criterion": e.criterion, "note": e.note} for e in verdict.feedback],
+        revision_id=revision_id,
+    )
+    session.add(row)
+    queue.close(session, item)
+    return VerdictOutcome(row, sample, requeued)
+
+
+def recheck(
+    session: Session,
+    sample: Sample,
+    check_sample: CheckSample,
+    *,
+    actor: str,
+    round_: int,
+    round_limit: int = DEFAULT_ROUND_LIMIT,
+) -> ReviewItem | None:
+    """Run the checks on a revised sample: canonical if it passes, else back to the queue."""
+    results = check_sample(session, sample)
+    return route_checked(
+        session, sample, results, actor=actor, round_=round_, round_limit=round_limit
+    )
+
+
+def _subject(session: Session, item: ReviewItem, verdict: VerdictInput, reviewer: str) -> Sample:
+    """The item's sample; a live recommendation gets one now, labelled as recommended."""
+    if item.sample_id is not None:
+        return samples.get_sample(session, item.sample_id)
+    record = session.get(RecommendationRecord, item.recommendation_id)
+    assert record is not None
+    recommended = {name: choice["value"] for name, choice in record.parameters.items()}
+    return samples.add_sample(
+        session,
+        samples.SampleInput(
+            instruction=record.instruction,
+            photo_sha256=record.photo_sha256,
+            parameters=recommended,
+            provenance="review",
+        ),
+        actor=reviewer,
+        reason=f"review of recommendation {record.id}",
+    )
+
+
+def _validate(verdict: VerdictInput, profile: SensorProfile) -> None:
+    if verdict.decision not in DECISIONS:
+        raise InvalidInputError(f"decision must be one of {', '.join(DECISIONS)}")
+    for entry in verdict.feedback:
+        if entry.criterion not in CRITERIA:
+            raise InvalidInputError(
+                f"feedback criterion {entry.criterion!r} is not one of {', '.join(CRITERIA)}"
+            )
+    if verdict.decision == "revise":
+        if verdict.parameters is None and verdict.instruction is None:
+            raise InvalidInputError("a revision needs corrected parameters or instruction")
+        if verdict.parameters is not None:
+            profile.encode(verdict.parameters)  # names the offending field; nothing is snapped
+        if verdict.instruction is not None:
+            check_instruction(verdict.instruction)
+    elif verdict.parameters is not None or verdict.instruction is not None:
+        raise InvalidInputError(f"a verdict '{verdict.decision}' takes no corrections; use revise")

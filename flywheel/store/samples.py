@@ -1,0 +1,145 @@
+"""The triplet store: samples, their status changes and revisions, each with an audit row.
+
+Statuses move ``candidate`` -> ``needs_review`` -> ``canonical`` or ``rejected``; nothing is
+deleted. A revision is a new sample whose ``revises`` names the one it replaces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from flywheel.errors import InvalidInputError, NotFoundError
+from flywheel.store.models import Sample, SampleEvent
+
+STATUSES = ("candidate", "needs_review", "canonical", "rejected")
+PROVENANCES = ("world", "import", "feedback", "review")
+
+
+@dataclass(frozen=True)
+class SampleInput:
+    instruction: str
+    photo_sha256: str
+    parameters: dict[str, Any]
+    provenance: str
+    slots: dict[str, Any] | None = None
+    key: str | None = None
+    object_id: str | None = None
+    view: dict[str, Any] | None = None
+    split: str = "train"
+    image_embedding: bytes | None = None
+
+
+def add_sample(
+    session: Session, sample: SampleInput, *, actor: str, reason: str, revises: str | None = None
+) -> Sample:
+    if sample.provenance not in PROVENANCES:
+        raise InvalidInputError(f"unknown provenance {sample.provenance!r}")
+    row = Sample(
+        instruction=sample.instruction,
+        photo_sha256=sample.photo_sha256,
+        parameters=sample.parameters,
+        slots=sample.slots,
+        provenance=sample.provenance,
+        key=sample.key,
+        object_id=sample.object_id,
+        view=sample.view,
+        split=sample.split,
+        image_embedding=sample.image_embedding,
+        status="candidate",
+        revises=revises,
+    )
+    session.add(row)
+    session.flush()
+    _audit(
+        session,
+        row,
+        actor,
+        "revised" if revises else "created",
+        {"status": [None, "candidate"], "parameters": [None, row.parameters]},
+        reason,
+    )
+    return row
+
+
+def set_status(session: Session, sample: Sample, status: str, *, actor: str, reason: str) -> None:
+    if status not in STATUSES:
+        raise InvalidInputError(f"unknown status {status!r}")
+    if status == sample.status:
+        return
+    _audit(session, sample, actor, "status", {"status": [sample.status, status]}, reason)
+    sample.status = status
+    session.flush()
+
+
+def record_checks(session: Session, sample: Sample, results: list[dict[str, Any]]) -> None:
+    """Keep the latest check results on the sample (the audit row keeps every run)."""
+    failed = [result["name"] for result in results if not result["passed"]]
+    _audit(session, sample, "checker", "checked", {"failed": failed}, None)
+    sample.checks = results
+    session.flush()
+
+
+def revise(
+    session: Session,
+    sample: Sample,
+    *,
+    parameters: dict[str, Any] | None,
+    instruction: str | None,
+    actor: str,
+    reason: str,
+) -> Sample:
+    """A new sample with the corrected content; the old one is rejected as superseded."""
+    revision = add_sample(
+        session,
+        SampleInput(
+            instruction=instruction if instruction is not None else sample.instruction,
+            photo_sha256=sample.photo_sha256,
+            parameters=parameters if parameters is not None else sample.parameters,
+            provenance="review",
+            slots=sample.slots,
+            key=sample.key,
+            object_id=sample.object_id,
+            view=sample.view,
+            split=sample.split,
+            image_embedding=sample.image_embedding,
+        ),
+        actor=actor,
+        reason=reason,
+        revises=sample.id,
+    )
+    set_status(session, sample, "rejected", actor=actor, reason=f"revised as {revision.id}")
+    return revision
+
+
+def get_sample(session: Session, sample_id: str) -> Sample:
+    row = session.get(Sample, sample_id)
+    if row is None:
+        raise NotFoundError("sample", sample_id)
+    return row
+
+
+def history(session: Session, sample_id: str) -> list[SampleEvent]:
+    return list(
+        session.scalars(
+            select(SampleEvent)
+            .where(SampleEvent.sample_id == sample_id)
+            .order_by(SampleEvent.at, SampleEvent.id)
+        )
+    )
+
+
+def _audit(
+    session: Session,
+    sample: Sample,
+    actor: str,
+    action: str,
+    changes: dict[str, Any],
+    reason: str | None,
+) -> None:
+    session.add(
+        SampleEvent(sample_id=sample.id, actor=actor, action=action, changes=changes, reason=reason)
+    )
