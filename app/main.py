@@ -9,12 +9,14 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
 
+from app.checking import build_sample_checker
 from app.errors import install_error_handlers
+from app.flywheel_runtime import FlywheelRuntime
 from app.limits import BodyLimitMiddleware
 from app.observability import ObservabilityMiddleware, configure_logging
 from app.recommending import Recommending
 from app.registry import ModelRegistry
-from app.routers import feedback, models, ops, recommend, recommendations
+from app.routers import feedback, models, ops, recommend, recommendations, review, samples
 from app.settings import Settings, get_settings
 from app.state import ServiceState
 from flywheel.store.database import ensure_at_head, make_engine, session_factory
@@ -53,8 +55,11 @@ def build_state(settings: Settings) -> ServiceState:
         max_image_pixels=settings.max_image_pixels,
         text_cache_size=settings.text_cache_size,
     )
+    flywheel = FlywheelRuntime(
+        sessions, encoder, profile, photos, registry, settings, build_sample_checker(profile)
+    )
     return ServiceState(
-        settings, engine, sessions, profile, encoder, photos, registry, recommending
+        settings, engine, sessions, profile, encoder, photos, registry, recommending, flywheel
     )
 
 
@@ -67,10 +72,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         state = await run_in_threadpool(build_state, settings)
         app.state.scanhd = state
         state.registry.follow(settings.model_poll_seconds)
+        state.flywheel.start()
         logger.info("serving", extra={"fields": {"model_loaded": state.registry.loaded}})
         try:
             yield
         finally:
+            state.flywheel.stop()
             state.registry.stop()
             state.engine.dispose()
 
@@ -81,7 +88,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     install_error_handlers(app)
-    for module in (recommend, feedback, recommendations, models, ops):
+    for module in (recommend, feedback, recommendations, models, review, samples, ops):
         app.include_router(module.router)
     app.add_middleware(BodyLimitMiddleware, max_image_bytes=settings.max_image_bytes)
     app.add_middleware(ObservabilityMiddleware)

@@ -129,7 +129,7 @@ class QueueDepthCollector(Collector):
 
     def collect(self) -> Iterable[GaugeMetricFamily]:
         family = GaugeMetricFamily(
-            "scanhd_review_queue_depth", "Samples waiting for a decision", labels=["status"]
+            "scanhd_review_queue_depth", "Review items not yet decided", labels=["status"]
         )
         for status, count in sorted(self._depth().items()):
             family.add_metric([status], count)

@@ -15,6 +15,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.registry import ModelRegistry
+from flywheel.intake import intake_recommendation
 from flywheel.store.keys import Caller
 from flywheel.store.models import RecommendationRecord
 from flywheel.store.photos import PhotoStore
@@ -121,6 +122,8 @@ class Recommending:
                 )
                 record.latency_ms = round((time.perf_counter() - started) * 1000, 3)
                 session.add(record)
+                session.flush()
+                intake_recommendation(session, record)
         except IntegrityError:
             # The same client request id raced in from another thread or replica.
             with self._sessions() as session:

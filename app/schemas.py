@@ -131,3 +131,112 @@ class Health(BaseModel):
 class Readiness(BaseModel):
     status: Literal["ready"]
     model_version: str
+
+
+Decision = Literal["accept", "revise", "reject"]
+Criterion = Literal["instruction", "appearance", "cross_view", "physical", "parameters", "other"]
+
+
+class CheckResultPublic(BaseModel):
+    name: str = Field(examples=["instruction"])
+    passed: bool
+    reason: str = Field(examples=["the instruction asks for coarse detail; the slots say fine"])
+    score: float | None = None
+
+
+class SamplePublic(BaseModel):
+    id: str
+    created_at: datetime
+    instruction: str
+    photo_sha256: str
+    parameters: dict[str, LevelValue]
+    slots: dict[str, Any] | None
+    provenance: str
+    key: str | None
+    object_id: str | None
+    view: dict[str, Any] | None
+    split: str
+    status: str
+    revises: str | None
+    checks: list[CheckResultPublic] | None
+
+
+class SampleEventPublic(BaseModel):
+    at: datetime
+    actor: str
+    action: str
+    changes: dict[str, Any]
+    reason: str | None
+
+
+class SampleDetail(SamplePublic):
+    history: list[SampleEventPublic]
+
+
+class SamplesPublic(BaseModel):
+    data: list[SamplePublic]
+    count: int
+
+
+class ReviewItemPublic(BaseModel):
+    id: str
+    created_at: datetime
+    source: str = Field(description="check, live (a doubtful recommendation) or feedback.")
+    priority: int
+    uncertainty: float
+    reasons: list[dict[str, Any]] = Field(description="The failing checks or the trigger.")
+    suggestion: dict[str, Any] | None = Field(description="The refiner's proposal, if any.")
+    round: int
+    status: str
+    claimed_by: str | None
+    lease_expires_at: datetime | None
+    sample: SamplePublic | None
+    recommendation: RecommendationPublic | None
+
+
+class ReviewQueuePublic(BaseModel):
+    data: list[ReviewItemPublic]
+    count: int
+
+
+class FeedbackNoteCreate(Strict):
+    criterion: Criterion
+    note: str = Field(min_length=1, max_length=2000)
+
+
+class VerdictCreate(Strict):
+    decision: Decision
+    parameters: dict[str, LevelValue] | None = Field(
+        None, description="Corrected parameters (revise only).", examples=[EXAMPLE_PARAMETERS]
+    )
+    instruction: str | None = Field(
+        None, min_length=1, max_length=1000, description="Corrected instruction (revise only)."
+    )
+    feedback: list[FeedbackNoteCreate] = Field(default_factory=list, max_length=20)
+
+
+class VerdictPublic(BaseModel):
+    verdict_id: str
+    item_id: str
+    decision: Decision
+    sample: SamplePublic | None = Field(description="The sample as it now stands.")
+    requeued_item_id: str | None = Field(
+        description="A revision that still fails a check is queued again under this id."
+    )
+
+
+class RetrainCreate(Strict):
+    kind: Literal["incremental", "full"] = "incremental"
+
+
+class RetrainJobPublic(BaseModel):
+    id: str
+    kind: str
+    status: str = Field(description="running, promoted, rejected, skipped or failed.")
+    started_at: datetime
+    finished_at: datetime | None
+    started_by: str
+    parent_version: str | None
+    candidate_version: str | None
+    promoted: bool
+    report: dict[str, Any]

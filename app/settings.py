@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from datetime import timedelta
 from pathlib import Path
 from typing import Literal
 
@@ -55,6 +56,29 @@ class Settings(BaseSettings):
 
     log_level: str = "INFO"
     """Level of the JSON log lines on stderr."""
+
+    review_lease_minutes: float = Field(15.0, gt=0, le=24 * 60)
+    """How long a reviewer's claim on a review item lasts before it returns to the queue."""
+
+    review_round_limit: int = Field(3, ge=1, le=20)
+    """Review rounds after which a revision that still fails a check is rejected."""
+
+    retrain_tolerance_points: float = Field(0.5, ge=0)
+    """Largest drop of held-out average Exact (points) that still promotes a retrained model."""
+
+    retrain_after_samples: int = Field(1, ge=0)
+    """Start an incremental retrain once this many samples became canonical or were rejected
+    since the last one (0: never on count)."""
+
+    retrain_every_minutes: float = Field(0, ge=0)
+    """Also retrain on this period when anything changed (0: never on time)."""
+
+    refiner_auto_accept: bool = False
+    """Let the refiner's suggestion become canonical without a reviewer when it passes every
+    check (off: a reviewer always decides)."""
+
+    def review_lease(self) -> timedelta:
+        return timedelta(minutes=self.review_lease_minutes)
 
     def resolved_database_url(self) -> str:
         return self.database_url or sqlite_url(self.data_dir / "scanhd.db")

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.flywheel_runtime import FlywheelRuntime
 from app.recommending import Recommending
 from app.registry import ModelRegistry
 from app.settings import Settings
@@ -25,3 +26,4 @@ class ServiceState:
     photos: PhotoStore
     registry: ModelRegistry
     recommending: Recommending
+    flywheel: FlywheelRuntime

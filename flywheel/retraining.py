@@ -61,6 +61,15 @@ class Batch:
         return len(self.ids)
 
 
+@dataclass(frozen=True)
+class Started:
+    """A retrain that holds the lease and has a job row."""
+
+    job_id: str
+    kind: Kind
+    holder: str
+
+
 class Retrainer:
     """Runs retrains against the store; ``on_promote`` lets the serving process swap at once."""
 
@@ -85,7 +94,14 @@ class Retrainer:
         return leases.held(self._sessions, RETRAIN_LEASE)
 
     def run(self, kind: Kind, actor: str) -> RetrainJob:
-        """Retrain now; :class:`ConflictError` if another retrain is running."""
+        """Retrain now, in this thread; :class:`ConflictError` if another retrain is running."""
+        return self.execute(self.begin(kind, actor))
+
+    def begin(self, kind: Kind, actor: str) -> Started:
+        """Take the retrain lease and record a running job (quick; :meth:`execute` does the work).
+
+        Raises :class:`ConflictError` if another retrain is running on any replica.
+        """
         holder = f"{actor}:{uuid.uuid4().hex[:8]}"
         if not leases.acquire(self._sessions, RETRAIN_LEASE, holder, self._policy.lease):
             raise ConflictError(f"a retrain is already running ({self.running()})")
@@ -93,21 +109,30 @@ class Retrainer:
             with transaction(self._sessions) as session:
                 job = RetrainJob(kind=kind, started_by=actor, status="running", report={})
                 session.add(job)
+        except BaseException:
+            leases.release(self._sessions, RETRAIN_LEASE, holder)
+            raise
+        return Started(job.id, kind, holder)
+
+    def execute(self, started: Started) -> RetrainJob:
+        """Run a begun retrain to the end, record its outcome and release the lease."""
+        try:
             try:
-                report, candidate, promoted = self._retrain(kind)
-                status = "promoted" if promoted else "rejected"
+                report, candidate, promoted = self._retrain(started.kind)
+                status = (
+                    "promoted" if promoted else ("skipped" if candidate is None else "rejected")
+                )
             except Exception as exc:
                 logger.exception("retrain failed")
                 report, candidate, promoted, status = {"error": str(exc)}, None, False, "failed"
             with transaction(self._sessions) as session:
-                row = session.get(RetrainJob, job.id)
-                assert row is not None
-                row.status, row.report, row.promoted = status, report, promoted
-                row.parent_version = report.get("parent")
-                row.candidate_version, row.finished_at = candidate, utc_now()
-                job = row
+                job = session.get(RetrainJob, started.job_id)
+                assert job is not None
+                job.status, job.report, job.promoted = status, report, promoted
+                job.parent_version = report.get("parent")
+                job.candidate_version, job.finished_at = candidate, utc_now()
         finally:
-            leases.release(self._sessions, RETRAIN_LEASE, holder)
+            leases.release(self._sessions, RETRAIN_LEASE, started.holder)
         if promoted and candidate is not None and self._on_promote is not None:
             self._on_promote(candidate)
         return job

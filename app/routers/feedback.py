@@ -11,6 +11,8 @@ from app.routers.public import feedback_public
 from app.routers.responses import errors
 from app.schemas import FeedbackCreate, FeedbackPublic
 from app.state import ServiceState
+from flywheel.intake import intake_feedback
+from flywheel.store import samples
 from flywheel.store.database import transaction
 from flywheel.store.keys import Caller
 from flywheel.store.records import FeedbackInput, record_feedback
@@ -44,10 +46,15 @@ def _record(state: ServiceState, body: FeedbackCreate, caller: Caller) -> Feedba
     )
     try:
         with transaction(state.sessions) as session:
-            row, _ = record_feedback(
+            row, new = record_feedback(
                 session, state.profile, feedback, key_id=caller.key_id, actor=caller.name
             )
-            return feedback_public(row)
+            if new:
+                sample = samples.get_sample(session, row.sample_id)
+                intake_feedback(session, sample, row, state.flywheel.check_sample, caller.name)
+            public = feedback_public(row)
+        state.flywheel.changed()
+        return public
     except IntegrityError:
         # The same client_feedback_id raced in concurrently: answer with the stored one.
         with transaction(state.sessions) as session:

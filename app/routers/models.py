@@ -4,13 +4,16 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 from fastapi.concurrency import run_in_threadpool
+from sqlalchemy.orm import Session
 
 from app.deps import AdminCaller, ReaderCaller, SessionDep, StateDep
-from app.routers.public import model_version_public
+from app.routers.public import model_version_public, retrain_job_public
 from app.routers.responses import errors
-from app.schemas import ModelsPublic, ModelVersionPublic
+from app.schemas import ModelsPublic, ModelVersionPublic, RetrainCreate, RetrainJobPublic
 from app.state import ServiceState
+from flywheel.errors import NotFoundError
 from flywheel.store import versions
+from flywheel.store.models import RetrainJob
 
 router = APIRouter(prefix="/v1/models", tags=["models"])
 
@@ -44,3 +47,38 @@ def _activate(state: ServiceState, version: str, actor: str) -> ModelVersionPubl
     state.registry.activate(version, actor)
     with state.sessions() as session:
         return model_version_public(versions.get_version(session, version), version)
+
+
+@router.post(
+    "/retrain",
+    response_model=RetrainJobPublic,
+    status_code=202,
+    summary="Start a retrain now (409 while one runs on any replica)",
+    responses=errors(401, 403, 409, 422, 503),
+)
+def start_retrain(
+    state: StateDep, caller: AdminCaller, body: RetrainCreate | None = None
+) -> RetrainJobPublic:
+    """Incremental (default): newly canonical samples are added and rejected ones unlearned;
+    full: a fresh fit on every canonical sample. The candidate becomes active only if its
+    held-out average Exact is no more than the configured tolerance below its parent's."""
+    job_id = state.flywheel.request_retrain((body or RetrainCreate()).kind, caller.name)
+    with state.sessions() as session:
+        return retrain_job_public(_job(session, job_id))
+
+
+@router.get(
+    "/retrain/{job_id}",
+    response_model=RetrainJobPublic,
+    summary="One retrain job: status, candidate and its report",
+    responses=errors(401, 403, 404, 503),
+)
+def read_retrain(job_id: str, session: SessionDep, caller: ReaderCaller) -> RetrainJobPublic:
+    return retrain_job_public(_job(session, job_id))
+
+
+def _job(session: Session, job_id: str) -> RetrainJob:
+    job = session.get(RetrainJob, job_id)
+    if job is None:
+        raise NotFoundError("retrain job", job_id)
+    return job

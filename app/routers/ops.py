@@ -14,11 +14,11 @@ from app.observability import METRICS_CONTENT_TYPE, render_metrics
 from app.routers.responses import errors
 from app.schemas import Health, Readiness
 from app.state import ServiceState
-from flywheel.store.models import Sample
+from flywheel.store.models import ReviewItem
 
 router = APIRouter(tags=["operations"])
 
-QUEUED_STATUSES = ("candidate", "needs_review")
+QUEUED_STATUSES = ("open", "claimed")
 
 
 @router.get("/healthz", response_model=Health, summary="The process is alive")
@@ -57,12 +57,13 @@ async def metrics(state: StateDep) -> Response:
 
 
 def _queue_depth(state: ServiceState) -> dict[str, int]:
+    """Review items not yet decided, by status (open or claimed)."""
     try:
         with state.sessions() as session:
             rows = session.execute(
-                select(Sample.status, func.count())
-                .where(Sample.status.in_(QUEUED_STATUSES))
-                .group_by(Sample.status)
+                select(ReviewItem.status, func.count())
+                .where(ReviewItem.status.in_(QUEUED_STATUSES))
+                .group_by(ReviewItem.status)
             ).all()
     except SQLAlchemyError:
         return {}

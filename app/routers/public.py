@@ -3,13 +3,27 @@
 from __future__ import annotations
 
 from app.schemas import (
+    CheckResultPublic,
     FeedbackPublic,
     ModelVersionPublic,
     ParameterChoicePublic,
     RecommendationDetail,
     RecommendationPublic,
+    RetrainJobPublic,
+    ReviewItemPublic,
+    SampleDetail,
+    SampleEventPublic,
+    SamplePublic,
 )
-from flywheel.store.models import Feedback, ModelVersion, RecommendationRecord
+from flywheel.store.models import (
+    Feedback,
+    ModelVersion,
+    RecommendationRecord,
+    RetrainJob,
+    ReviewItem,
+    Sample,
+    SampleEvent,
+)
 
 
 def recommendation_public(row: RecommendationRecord) -> RecommendationPublic:
@@ -62,4 +76,76 @@ def model_version_public(row: ModelVersion, active: str | None) -> ModelVersionP
         note=row.note,
         artifact_sha256=row.artifact_sha256,
         active=row.version == active,
+    )
+
+
+def sample_public(row: Sample) -> SamplePublic:
+    return SamplePublic(
+        id=row.id,
+        created_at=row.created_at,
+        instruction=row.instruction,
+        photo_sha256=row.photo_sha256,
+        parameters=row.parameters,
+        slots=row.slots,
+        provenance=row.provenance,
+        key=row.key,
+        object_id=row.object_id,
+        view=row.view,
+        split=row.split,
+        status=row.status,
+        revises=row.revises,
+        checks=[CheckResultPublic.model_validate(result) for result in row.checks or []]
+        if row.checks is not None
+        else None,
+    )
+
+
+def sample_detail(row: Sample, events: list[SampleEvent]) -> SampleDetail:
+    return SampleDetail(
+        **sample_public(row).model_dump(),
+        history=[
+            SampleEventPublic(
+                at=event.at,
+                actor=event.actor,
+                action=event.action,
+                changes=event.changes,
+                reason=event.reason,
+            )
+            for event in events
+        ],
+    )
+
+
+def review_item_public(
+    item: ReviewItem, sample: Sample | None, recommendation: RecommendationRecord | None
+) -> ReviewItemPublic:
+    return ReviewItemPublic(
+        id=item.id,
+        created_at=item.created_at,
+        source=item.source,
+        priority=item.priority,
+        uncertainty=item.uncertainty,
+        reasons=item.reasons,
+        suggestion=item.suggestion,
+        round=item.round,
+        status=item.status,
+        claimed_by=item.claimed_by,
+        lease_expires_at=item.lease_expires_at,
+        sample=sample_public(sample) if sample is not None else None,
+        recommendation=recommendation_public(recommendation) if recommendation else None,
+    )
+
+
+def retrain_job_public(job: RetrainJob) -> RetrainJobPublic:
+    return RetrainJobPublic(
+        id=job.id,
+        kind=job.kind,
+        status=job.status,
+        started_at=job.started_at,
+        finished_at=job.finished_at,
+        started_by=job.started_by,
+        parent_version=job.parent_version,
+        candidate_version=job.candidate_version,
+        promoted=job.promoted,
+        report=job.report,
     )

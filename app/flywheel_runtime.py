@@ -1,0 +1,128 @@
+"""The flywheel inside a service worker: checks for new triplets and background retraining.
+
+Retraining never runs on a request thread: a request only takes the database lease (so a
+second request gets 409 at once, on any replica) and a background thread does the work. When
+the candidate is promoted, this worker swaps to it immediately; the others follow through the
+registry's poll.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.registry import ModelRegistry
+from app.settings import Settings
+from flywheel.errors import ConflictError
+from flywheel.retraining import Kind, Retrainer, RetrainPolicy, Started
+from flywheel.review.verdicts import CheckSample
+from flywheel.store.models import RetrainJob, SampleEvent
+from flywheel.store.photos import PhotoStore
+from scanhd.encoders.base import Encoder
+from scanhd.profile import SensorProfile
+
+logger = logging.getLogger("scanhd.flywheel")
+
+TRIGGER_POLL_S = 1.0
+
+
+class FlywheelRuntime:
+    def __init__(
+        self,
+        sessions: sessionmaker[Session],
+        encoder: Encoder,
+        profile: SensorProfile,
+        photos: PhotoStore,
+        registry: ModelRegistry,
+        settings: Settings,
+        check_sample: CheckSample,
+    ) -> None:
+        self._sessions = sessions
+        self._settings = settings
+        self._registry = registry
+        self.check_sample = check_sample
+        self.retrainer = Retrainer(
+            sessions,
+            encoder,
+            profile,
+            photos,
+            RetrainPolicy(tolerance_points=settings.retrain_tolerance_points),
+            on_promote=lambda version: registry.sync(),
+        )
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._last_finished = time.monotonic()
+
+    def request_retrain(self, kind: Kind, actor: str) -> str:
+        """Start a retrain in the background; returns its job id (ConflictError if one runs)."""
+        started = self.retrainer.begin(kind, actor)
+        thread = threading.Thread(
+            target=self._execute, args=(started,), name="retrain", daemon=True
+        )
+        thread.start()
+        self._threads = [t for t in self._threads if t.is_alive()] + [thread]
+        return started.job_id
+
+    def changed(self) -> None:
+        """Samples changed status: let the trigger thread look at the retrain policy now."""
+        self._wake.set()
+
+    def start(self) -> None:
+        if self._settings.retrain_after_samples or self._settings.retrain_every_minutes:
+            thread = threading.Thread(target=self._trigger, name="retrain-trigger", daemon=True)
+            thread.start()
+            self._threads.append(thread)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._wake.set()
+        for thread in self._threads:
+            thread.join(timeout=30)
+
+    def _execute(self, started: Started) -> None:
+        job = self.retrainer.execute(started)
+        self._last_finished = time.monotonic()
+        logger.info(
+            "retrain finished",
+            extra={
+                "fields": {"job": job.id, "status": job.status, "version": job.candidate_version}
+            },
+        )
+
+    def _trigger(self) -> None:
+        while not self._stop.is_set():
+            self._wake.wait(TRIGGER_POLL_S)
+            self._wake.clear()
+            if self._stop.is_set():
+                return
+            try:
+                if self._due():
+                    self.request_retrain("incremental", "auto")
+            except ConflictError:
+                continue
+            except Exception:
+                logger.exception("automatic retrain could not start")
+
+    def _due(self) -> bool:
+        pending = self._pending_changes()
+        if not pending:
+            return False
+        if self._settings.retrain_after_samples and pending >= self._settings.retrain_after_samples:
+            return True
+        period = self._settings.retrain_every_minutes * 60
+        return bool(period) and time.monotonic() - self._last_finished >= period
+
+    def _pending_changes(self) -> int:
+        """Samples that became canonical or rejected since the last retrain started."""
+        with self._sessions() as session:
+            since = session.scalar(select(func.max(RetrainJob.started_at)))
+            query = select(SampleEvent.changes).where(SampleEvent.action == "status")
+            if since is not None:
+                query = query.where(SampleEvent.at > since)
+            changes = session.scalars(query).all()
+        return sum(1 for change in changes if change["status"][1] in ("canonical", "rejected"))

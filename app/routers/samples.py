@@ -1,0 +1,84 @@
+"""The triplet store, read-only (role ``reviewer``): samples, their history and photos."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query
+from fastapi.responses import Response
+from sqlalchemy import func, select
+
+from app.deps import ReviewerCaller, SessionDep, StateDep
+from app.routers.public import sample_detail, sample_public
+from app.routers.responses import errors
+from app.schemas import SampleDetail, SamplesPublic
+from flywheel.store import samples
+from flywheel.store.models import Sample
+
+router = APIRouter(prefix="/v1/samples", tags=["samples"])
+
+Status = Annotated[str | None, Query(pattern="^(candidate|needs_review|canonical|rejected)$")]
+Provenance = Annotated[str | None, Query(pattern="^(world|import|feedback|review)$")]
+
+
+@router.get(
+    "",
+    response_model=SamplesPublic,
+    summary="Samples, newest first, filtered by status, provenance or key",
+    responses=errors(401, 403, 503),
+)
+def list_samples(
+    session: SessionDep,
+    caller: ReviewerCaller,
+    status: Status = None,
+    provenance: Provenance = None,
+    key: Annotated[str | None, Query(max_length=200)] = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> SamplesPublic:
+    conditions = [
+        column == value
+        for column, value in (
+            (Sample.status, status),
+            (Sample.provenance, provenance),
+            (Sample.key, key),
+        )
+        if value is not None
+    ]
+    count = session.scalar(select(func.count()).select_from(Sample).where(*conditions)) or 0
+    rows = session.scalars(
+        select(Sample)
+        .where(*conditions)
+        .order_by(Sample.created_at.desc(), Sample.id)
+        .limit(limit)
+        .offset(offset)
+    ).all()
+    return SamplesPublic(data=[sample_public(row) for row in rows], count=count)
+
+
+@router.get(
+    "/{sample_id}",
+    response_model=SampleDetail,
+    summary="One sample with every change made to it",
+    responses=errors(401, 403, 404, 503),
+)
+def read_sample(sample_id: str, session: SessionDep, caller: ReviewerCaller) -> SampleDetail:
+    row = samples.get_sample(session, sample_id)
+    return sample_detail(row, samples.history(session, sample_id))
+
+
+@router.get(
+    "/{sample_id}/photo",
+    summary="The sample's photo",
+    response_class=Response,
+    responses={
+        200: {"content": {"image/jpeg": {"schema": {"type": "string", "format": "binary"}}}},
+        **errors(401, 403, 404, 503),
+    },
+)
+def read_photo(
+    sample_id: str, session: SessionDep, state: StateDep, caller: ReviewerCaller
+) -> Response:
+    row = samples.get_sample(session, sample_id)
+    data, media_type = state.photos.read(session, row.photo_sha256)
+    return Response(data, media_type=media_type, headers={"Cache-Control": "private, max-age=3600"})
