@@ -154,7 +154,7 @@ class SamplePublic(BaseModel):
     provenance: str
     key: str | None
     object_id: str | None
-    view: dict[str, Any] | None
+    attributes: dict[str, Any] | None
     split: str
     status: str
     revises: str | None

@@ -77,7 +77,9 @@ def import_dataset(
                     slots=dict(item.slots),
                     key=item.key,
                     object_id=item.object,
-                    view={
+                    attributes={
+                        "category": item.category,
+                        "surface": item.surface,
                         "position": item.position,
                         "rotation": item.rotation,
                         "lighting": item.lighting,

@@ -90,7 +90,7 @@ def sample_public(row: Sample) -> SamplePublic:
         provenance=row.provenance,
         key=row.key,
         object_id=row.object_id,
-        view=row.view,
+        attributes=row.attributes,
         split=row.split,
         status=row.status,
         revises=row.revises,

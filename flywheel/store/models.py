@@ -174,7 +174,8 @@ class Sample(Base):
     revises: Mapped[str | None] = mapped_column(ForeignKey("samples.id"), default=None)
     image_embedding: Mapped[bytes | None] = mapped_column(LargeBinary, default=None)
     object_id: Mapped[str | None] = mapped_column(String(100), default=None)
-    view: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    # Manifest attributes beyond the triplet: category, surface, position, rotation, lighting.
+    attributes: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
     # "holdout" samples score candidate models and are never learned.
     split: Mapped[str] = mapped_column(String(10), default="train", server_default="train")
     checks: Mapped[list[Any] | None] = mapped_column(JSON, default=None)

@@ -28,7 +28,7 @@ class SampleInput:
     slots: dict[str, Any] | None = None
     key: str | None = None
     object_id: str | None = None
-    view: dict[str, Any] | None = None
+    attributes: dict[str, Any] | None = None
     split: str = "train"
     image_embedding: bytes | None = None
 
@@ -46,7 +46,7 @@ def add_sample(
         provenance=sample.provenance,
         key=sample.key,
         object_id=sample.object_id,
-        view=sample.view,
+        attributes=sample.attributes,
         split=sample.split,
         image_embedding=sample.image_embedding,
         status="candidate",
@@ -103,7 +103,7 @@ def revise(
             slots=sample.slots,
             key=sample.key,
             object_id=sample.object_id,
-            view=sample.view,
+            attributes=sample.attributes,
             split=sample.split,
             image_embedding=sample.image_embedding,
         ),

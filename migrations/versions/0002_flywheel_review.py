@@ -119,7 +119,7 @@ def upgrade() -> None:
 
     with op.batch_alter_table("samples", schema=None) as batch_op:
         batch_op.add_column(sa.Column("object_id", sa.String(length=100), nullable=True))
-        batch_op.add_column(sa.Column("view", sa.JSON(), nullable=True))
+        batch_op.add_column(sa.Column("attributes", sa.JSON(), nullable=True))
         batch_op.add_column(
             sa.Column("split", sa.String(length=10), server_default="train", nullable=False)
         )
@@ -130,7 +130,7 @@ def downgrade() -> None:
     with op.batch_alter_table("samples", schema=None) as batch_op:
         batch_op.drop_column("checks")
         batch_op.drop_column("split")
-        batch_op.drop_column("view")
+        batch_op.drop_column("attributes")
         batch_op.drop_column("object_id")
 
     with op.batch_alter_table("verdicts", schema=None) as batch_op:
