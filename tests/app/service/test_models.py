@@ -1,0 +1,168 @@
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from app.registry import ModelRegistry
+from flywheel.store import versions
+from flywheel.store.database import make_engine, session_factory, transaction
+from flywheel.store.models import RecommendationRecord
+from tests.app.service.conftest import Artifact, Service, register
+
+FOLLOW_WINDOW_S = 5.0
+
+
+def activate(service: Service, version: str, key: str = "admin") -> Any:
+    return service.client.post(f"/v1/models/{version}/activate", headers=service.headers(key))
+
+
+def test_models_lists_every_version_with_the_active_one(
+    service: Service, backend: str, model: Artifact, second_model: Artifact
+) -> None:
+    register(backend, second_model)
+    response = service.client.get("/v1/models", headers=service.headers("reviewer"))
+    assert response.status_code == 200
+    body = response.json()
+    assert set(body) == {"data", "count"}
+    assert body["count"] == len(body["data"]) == 2
+    by_version = {item["version"]: item for item in body["data"]}
+    assert [item["version"] for item in body["data"]] == [second_model.version, model.version]
+    assert by_version[model.version]["active"] is True
+    assert by_version[second_model.version]["active"] is False
+    assert by_version[second_model.version]["parent"] == model.version
+    first = by_version[model.version]
+    assert first["encoder_name"] == "lite"
+    assert first["profile_name"] == model.manifest["profile"]["name"]
+    assert first["samples"] == model.manifest["training"]["samples"]
+    assert first["metrics"] == model.manifest["metrics"]
+    assert "artifact" not in first
+
+
+def test_an_admin_activates_a_version_and_it_serves_at_once(
+    service: Service, backend: str, photo: bytes, second_model: Artifact
+) -> None:
+    register(backend, second_model)
+    response = activate(service, second_model.version)
+    assert response.status_code == 200, response.text
+    assert response.json()["version"] == second_model.version
+    assert response.json()["active"] is True
+    assert service.recommend(photo).json()["model_version"] == second_model.version
+    with service.session() as session:
+        assert versions.active_version(session) == second_model.version
+
+
+def test_only_admins_activate(service: Service, backend: str, second_model: Artifact) -> None:
+    register(backend, second_model)
+    for key in ("cell", "reviewer"):
+        response = activate(service, second_model.version, key)
+        assert response.status_code == 403
+        assert response.json()["error"]["code"] == "forbidden"
+    assert service.state.registry.current.version != second_model.version
+
+
+def test_activating_an_unknown_version_is_404(service: Service, model: Artifact) -> None:
+    response = activate(service, "20990101-000000-deadbeef")
+    assert response.status_code == 404
+    assert service.state.registry.current.version == model.version
+
+
+@pytest.mark.parametrize("damage", ["truncated", "damaged_array", "other_encoder", "other_profile"])
+def test_a_version_that_does_not_load_is_409_and_the_old_one_keeps_serving(
+    service: Service, backend: str, photo: bytes, model: Artifact, damage: str
+) -> None:
+    version = f"{model.version}-{damage}"
+    renamed = model.variant(version=version)
+    bad = {
+        "truncated": Artifact(renamed.data[: len(renamed.data) // 2], renamed.manifest),
+        "damaged_array": renamed.with_damaged_array(),
+        "other_encoder": model.variant(version=version, encoder__fingerprint="lite:other"),
+        "other_profile": model.variant(version=version, profile__name="another-sensor"),
+    }[damage]
+    register(backend, bad)
+    response = activate(service, version)
+    assert response.status_code == 409, response.text
+    assert response.json()["error"]["code"] == "model_rejected"
+    assert service.recommend(photo).json()["model_version"] == model.version
+    with service.session() as session:
+        assert versions.active_version(session) == model.version
+    models = service.client.get("/v1/models", headers=service.headers("admin")).json()
+    assert [item["version"] for item in models["data"] if item["active"]] == [model.version]
+
+
+def test_concurrent_recommends_during_an_activation_all_succeed(
+    service: Service, backend: str, photo: bytes, model: Artifact, second_model: Artifact
+) -> None:
+    register(backend, second_model)
+    activated = threading.Event()
+
+    def recommend_until_activated(_: int) -> list[dict[str, Any]]:
+        answers = []
+        for _ in range(200):
+            response = service.recommend(photo)
+            assert response.status_code == 200, response.text
+            answers.append(response.json())
+            if activated.is_set() and len(answers) >= 3:
+                break
+        return answers
+
+    with ThreadPoolExecutor(4) as pool:
+        futures = [pool.submit(recommend_until_activated, index) for index in range(4)]
+        while service.count(RecommendationRecord) < 4:
+            time.sleep(0.01)
+        assert activate(service, second_model.version).status_code == 200
+        activated.set()
+        answers = [answer for future in futures for answer in future.result()]
+    served = {answer["model_version"] for answer in answers}
+    assert served == {model.version, second_model.version}
+    with service.session() as session:
+        for answer in answers:
+            record = session.get(RecommendationRecord, answer["recommendation_id"])
+            assert record is not None and record.model_version == answer["model_version"]
+    assert service.recommend(photo).json()["model_version"] == second_model.version
+
+
+def test_a_follower_worker_picks_up_an_activation_within_5_s(
+    service: Service, backend: str, second_model: Artifact, model: Artifact
+) -> None:
+    register(backend, second_model)
+    engine = make_engine(backend)
+    follower = ModelRegistry(
+        session_factory(engine), service.state.encoder.fingerprint(), service.state.profile
+    )
+    try:
+        follower.sync()
+        assert follower.current.version == model.version
+        follower.follow(0.2)
+        assert activate(service, second_model.version).status_code == 200
+        deadline = time.monotonic() + FOLLOW_WINDOW_S
+        while follower.current.version != second_model.version and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert follower.current.version == second_model.version
+    finally:
+        follower.stop()
+        engine.dispose()
+
+
+def test_the_service_follows_an_activation_made_elsewhere(
+    backend: str, tmp_path: Path, model: Artifact, second_model: Artifact, photo: bytes
+) -> None:
+    from tests.app.service.conftest import role_keys, running
+
+    register(backend, model, second_model, active=model.version)
+    with running(backend, tmp_path, role_keys(backend), model_poll_seconds=0.2) as service:
+        engine = make_engine(backend)
+        try:
+            with transaction(session_factory(engine)) as session:
+                versions.set_active(session, second_model.version, "another replica")
+        finally:
+            engine.dispose()
+        deadline = time.monotonic() + FOLLOW_WINDOW_S
+        while (
+            service.state.registry.current.version != second_model.version
+            and time.monotonic() < deadline
+        ):
+            time.sleep(0.05)
+        assert service.recommend(photo).json()["model_version"] == second_model.version
