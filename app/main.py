@@ -8,6 +8,7 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
+from threadpoolctl import threadpool_limits
 
 from app.checking import build_sample_checker
 from app.errors import install_error_handlers
@@ -69,6 +70,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        # One BLAS thread per worker: requests already run side by side in threads and worker
+        # processes, and OpenBLAS's own threads made a 0.3 ms projection take 20-300 ms when
+        # several requests (or other processes) wanted the same cores.
+        blas = threadpool_limits(limits=1, user_api="blas")
         state = await run_in_threadpool(build_state, settings)
         app.state.scanhd = state
         state.registry.follow(settings.model_poll_seconds)
@@ -80,6 +85,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             state.flywheel.stop()
             state.registry.stop()
             state.engine.dispose()
+            blas.restore_original_limits()
 
     app = FastAPI(
         title="ScanHD",
