@@ -18,6 +18,7 @@ from typing import Any
 
 from PIL import Image
 
+from app.flywheel_cli import add_flywheel_commands
 from app.service_cli import add_service_commands
 from flywheel.models import train_model
 from flywheel.synth.world import default_world, generate_world
@@ -114,6 +115,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_encoder_options(recommend, with_name=False)
     recommend.set_defaults(handler=_recommend)
     add_service_commands(commands)
+    add_flywheel_commands(commands)
     return parser
 
 

@@ -9,7 +9,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, sessionmaker
 
 from app.bootstrap import prepare
 from app.settings import Settings, get_settings
@@ -60,7 +60,7 @@ def _serve(arguments: argparse.Namespace) -> None:
         value = getattr(arguments, option)
         if value is not None:
             os.environ[f"SCANHD_{option.upper()}"] = str(value)  # the workers read the same env
-    settings = _settings()
+    settings = command_settings()
     prepared = prepare(settings, progress=not arguments.quiet)
     if prepared.admin_key is not None:
         print(
@@ -104,7 +104,7 @@ UVICORN_LOG_CONFIG: dict[str, Any] = {
 
 
 def _db_upgrade(arguments: argparse.Namespace) -> None:
-    settings = _settings()
+    settings = command_settings()
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     upgrade(settings.resolved_database_url())
     print("database at the head revision")
@@ -129,7 +129,7 @@ def _keys_list(arguments: argparse.Namespace) -> None:
             print(f"{row.prefix}  {row.role:<8}  {state:<18}  {row.name}")
 
 
-def _settings() -> Settings:
+def command_settings() -> Settings:
     try:
         return get_settings()
     except ValueError as exc:
@@ -137,12 +137,18 @@ def _settings() -> Settings:
 
 
 @contextmanager
-def _session() -> Iterator[Session]:
-    """A committed transaction on the configured database, after checking its schema."""
-    engine = make_engine(_settings().resolved_database_url())
+def database_sessions() -> Iterator[sessionmaker[Session]]:
+    """Sessions on the configured database, after checking its schema."""
+    engine = make_engine(command_settings().resolved_database_url())
     try:
         ensure_at_head(engine)
-        with transaction(session_factory(engine)) as session:
-            yield session
+        yield session_factory(engine)
     finally:
         engine.dispose()
+
+
+@contextmanager
+def _session() -> Iterator[Session]:
+    """A committed transaction on the configured database, after checking its schema."""
+    with database_sessions() as sessions, transaction(sessions) as session:
+        yield session

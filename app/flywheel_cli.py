@@ -1,0 +1,110 @@
+"""The flywheel's commands: ``retrain`` and ``export`` (the distilled dataset D*)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import select
+
+from app.service_cli import CommandError, command_settings, database_sessions
+from flywheel.knowledge import OBJECTS_BY_ID
+from flywheel.retraining import Retrainer, RetrainPolicy
+from flywheel.store.models import Photo, Sample
+from flywheel.store.photos import EXTENSIONS, PhotoStore
+from scanhd.dataset import MANIFEST, SLOT_FIELDS
+from scanhd.encoders import build_encoder
+from scanhd.profile import load_profile
+
+UNKNOWN = "unknown"
+"""Written for manifest fields a sample does not know (feedback photos name no object)."""
+
+
+def add_flywheel_commands(commands: Any) -> None:
+    retrain = commands.add_parser("retrain", help="retrain the active model now")
+    retrain.add_argument(
+        "--full", action="store_true", help="a fresh fit on every canonical sample"
+    )
+    retrain.set_defaults(handler=_retrain)
+    export = commands.add_parser("export", help="write the canonical samples as a data directory")
+    export.add_argument("--out", required=True, type=Path, help="directory to create")
+    export.set_defaults(handler=_export)
+
+
+def _retrain(arguments: argparse.Namespace) -> None:
+    settings = command_settings()
+    encoder = build_encoder(
+        settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
+    )
+    with database_sessions() as sessions:
+        retrainer = Retrainer(
+            sessions,
+            encoder,
+            load_profile(),
+            PhotoStore(settings.data_dir / "photos"),
+            RetrainPolicy(tolerance_points=settings.retrain_tolerance_points),
+        )
+        job = retrainer.run("full" if arguments.full else "incremental", "command line")
+    print(json.dumps({"job": job.id, "status": job.status, **job.report}, indent=2))
+
+
+def _export(arguments: argparse.Namespace) -> None:
+    out: Path = arguments.out
+    if out.exists() and any(out.iterdir()):
+        raise CommandError(f"{out} exists and is not empty; choose a new directory")
+    settings = command_settings()
+    photos = PhotoStore(settings.data_dir / "photos")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".export-", dir=out.parent))
+    try:
+        count = _write_export(staging, photos)
+        if out.exists():
+            out.rmdir()
+        os.replace(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    print(f"wrote {count} canonical samples to {out / MANIFEST}")
+
+
+def _write_export(root: Path, photos: PhotoStore) -> int:
+    (root / "images").mkdir()
+    lines = []
+    with database_sessions() as sessions, sessions() as session:
+        rows = session.execute(
+            select(Sample, Photo.media_type)
+            .join(Photo, Photo.sha256 == Sample.photo_sha256)
+            .where(Sample.status == "canonical")
+            .order_by(Sample.key, Sample.id)
+        ).all()
+        for sample, media_type in rows:
+            image = f"images/{sample.photo_sha256}.{EXTENSIONS[media_type]}"
+            if not (root / image).exists():
+                shutil.copyfile(photos.path_of(sample.photo_sha256, media_type), root / image)
+            lines.append(json.dumps(_manifest_line(sample, image)))
+    (root / MANIFEST).write_text("".join(line + "\n" for line in lines), encoding="utf-8")
+    return len(lines)
+
+
+def _manifest_line(sample: Sample, image: str) -> dict[str, Any]:
+    attributes = sample.attributes or {}
+    known = OBJECTS_BY_ID.get(sample.object_id or "")
+    return {
+        "id": sample.id,
+        "image": image,
+        "instruction": sample.instruction,
+        "parameters": sample.parameters,
+        "slots": sample.slots or dict.fromkeys(SLOT_FIELDS, UNKNOWN),
+        "object": sample.object_id or UNKNOWN,
+        "category": attributes.get("category") or (known.category.value if known else UNKNOWN),
+        "surface": attributes.get("surface") or (known.default_surface.value if known else UNKNOWN),
+        "position": attributes.get("position", UNKNOWN),
+        "rotation": attributes.get("rotation", UNKNOWN),
+        "lighting": attributes.get("lighting", UNKNOWN),
+        "key": sample.key or f"sample-{sample.id}",
+    }
