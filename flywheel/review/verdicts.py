@@ -128,18 +128,22 @@ def _subject(session: Session, item: ReviewItem, verdict: VerdictInput, reviewer
         return samples.get_sample(session, item.sample_id)
     record = session.get(RecommendationRecord, item.recommendation_id)
     assert record is not None
-    recommended = {name: choice["value"] for name, choice in record.parameters.items()}
     return samples.add_sample(
         session,
         samples.SampleInput(
             instruction=record.instruction,
             photo_sha256=record.photo_sha256,
-            parameters=recommended,
+            parameters=recommended_levels(record),
             provenance="review",
         ),
         actor=reviewer,
         reason=f"review of recommendation {record.id}",
     )
+
+
+def recommended_levels(record: RecommendationRecord) -> dict[str, Any]:
+    """The level a stored recommendation chose for each parameter."""
+    return {name: choice["value"] for name, choice in record.parameters.items()}
 
 
 def _validate(verdict: VerdictInput, profile: SensorProfile) -> None:
