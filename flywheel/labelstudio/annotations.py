@@ -1,0 +1,313 @@
+"""A Label Studio JSON export turned back into verdicts on the review queue.
+
+Each task's latest annotation that was not cancelled or skipped is read (tasks without one are
+skipped): the decision is ``reject`` when chosen, otherwise ``revise`` when the parameter
+choices or the corrected instruction differ from what the item shows and ``accept`` when they
+do not. Every task is read and checked before any verdict is applied, and the verdicts are
+applied in the caller's transaction, so an error in any task (naming it) imports nothing once
+the caller rolls back, as :func:`flywheel.store.database.transaction` does.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from flywheel.errors import InvalidInputError
+from flywheel.labelstudio.config import (
+    CHOICES,
+    CORRECTED_INSTRUCTION,
+    CRITERION,
+    DECISION,
+    IMAGE,
+    NOTE,
+    controls,
+)
+from flywheel.labelstudio.items import subject_of
+from flywheel.review import queue
+from flywheel.review.verdicts import (
+    CRITERIA,
+    DECISIONS,
+    CheckSample,
+    FeedbackNote,
+    VerdictInput,
+    decide,
+)
+from scanhd.errors import ScanHDError
+from scanhd.profile import Level, ParameterSpec, SensorProfile
+
+REVIEWER_PREFIX = "labelstudio:"
+MAX_REVIEWER_LENGTH = 100
+
+
+class AnnotationFileError(InvalidInputError):
+    """A Label Studio file, or one task in it, that cannot be imported."""
+
+
+@dataclass(frozen=True)
+class Annotated:
+    """One task's latest annotation, read and checked against the config and the profile."""
+
+    task: str
+    """How errors name the task: its place in the file, Label Studio id and item id."""
+    item_id: str
+    reviewer: str
+    choices: dict[str, Level]
+    decision: str | None
+    instruction: str | None
+    feedback: tuple[FeedbackNote, ...]
+
+
+@dataclass(frozen=True)
+class ImportSummary:
+    decisions: Counter[str]
+    requeued: int
+    """Revisions that still fail a check and went back to the queue."""
+    skipped: int
+    """Tasks without an annotation to import."""
+
+
+def import_annotations(
+    session: Session,
+    text: str,
+    *,
+    profile: SensorProfile,
+    check_sample: CheckSample,
+    round_limit: int,
+    lease: timedelta,
+    reviewer: str | None = None,
+) -> ImportSummary:
+    """Apply the annotations in ``text`` (a Label Studio JSON export) as verdicts.
+
+    ``reviewer`` replaces ``labelstudio:<annotator email or id>`` as who decided.
+    """
+    annotated, skipped = read_export(text, profile, reviewer)
+    planned = [(entry, _verdict(session, entry, profile)) for entry in annotated]
+    decisions: Counter[str] = Counter()
+    requeued = 0
+    for entry, verdict in planned:
+        try:
+            queue.claim(session, entry.item_id, entry.reviewer, lease)
+            outcome = decide(
+                session,
+                entry.item_id,
+                entry.reviewer,
+                verdict,
+                profile=profile,
+                check_sample=check_sample,
+                round_limit=round_limit,
+            )
+        except ScanHDError as exc:
+            raise AnnotationFileError(f"{entry.task}: {exc}") from exc
+        decisions[verdict.decision] += 1
+        requeued += outcome.requeued is not None
+    return ImportSummary(decisions, requeued, skipped)
+
+
+def read_export(
+    text: str, profile: SensorProfile, reviewer: str | None = None
+) -> tuple[list[Annotated], int]:
+    """Every task's annotation, checked; and how many tasks had none."""
+    try:
+        tasks = json.loads(text)
+    except json.JSONDecodeError as exc:
+        where = _task_at(text, exc.pos)
+        raise AnnotationFileError(
+            f"{where}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})"
+        ) from exc
+    if not isinstance(tasks, list):
+        raise AnnotationFileError("the file is not a Label Studio JSON export (a list of tasks)")
+    kinds = controls(profile)
+    annotated, items = [], set()
+    for position, task in enumerate(tasks, start=1):
+        entry = _read_task(task, position, profile, kinds, reviewer)
+        if entry is None:
+            continue
+        if entry.item_id in items:
+            raise AnnotationFileError(f"{entry.task}: a second task for the same review item")
+        items.add(entry.item_id)
+        annotated.append(entry)
+    return annotated, len(tasks) - len(annotated)
+
+
+def _task_at(text: str, position: int) -> str:
+    """Which task of a list holds ``position``: every task before it is complete JSON."""
+    decoder = json.JSONDecoder()
+    cursor, number = text.find("[") + 1, 1
+    if cursor == 0 or position < cursor:
+        return "the file"
+    while True:
+        while cursor < len(text) and text[cursor] in " \t\r\n,":
+            cursor += 1
+        try:
+            _, end = decoder.raw_decode(text, cursor)
+        except json.JSONDecodeError:
+            return f"task #{number}"
+        if end > position:
+            return f"task #{number}"
+        cursor, number = end, number + 1
+
+
+def _read_task(
+    task: object,
+    position: int,
+    profile: SensorProfile,
+    kinds: Mapping[str, str],
+    reviewer: str | None,
+) -> Annotated | None:
+    name = f"task #{position}"
+    if not isinstance(task, dict):
+        raise AnnotationFileError(f"{name}: not a JSON object")
+    if "id" in task:
+        name += f" (Label Studio id {task['id']})"
+    data = task.get("data")
+    item_id = data.get("item_id") if isinstance(data, dict) else None
+    if not isinstance(item_id, str) or not item_id:
+        raise AnnotationFileError(
+            f"{name}: data.item_id is missing; "
+            "import only tasks written by `scanhd labelstudio export`"
+        )
+    name += f", item {item_id}"
+    annotations = task.get("annotations", [])
+    if not isinstance(annotations, list) or not all(isinstance(a, dict) for a in annotations):
+        raise AnnotationFileError(f"{name}: 'annotations' must be a list of objects")
+    kept = [a for a in annotations if not (a.get("was_cancelled") or a.get("skipped"))]
+    if not kept:
+        return None
+    latest = max(kept, key=lambda annotation: _created(annotation, name))
+    values = _results(latest.get("result"), kinds, name)
+    choices = {
+        spec.name: _level(spec, values[spec.name], name)
+        for spec in profile.parameters
+        if spec.name in values
+    }
+    decision = _one_of(values.get(DECISION), DECISIONS, "decision", name)
+    criterion = _one_of(values.get(CRITERION), CRITERIA, "criterion", name)
+    note = values.get(NOTE)
+    feedback = (FeedbackNote(criterion or "other", note or ""),) if criterion or note else ()
+    return Annotated(
+        task=name,
+        item_id=item_id,
+        reviewer=reviewer or _annotator(latest, name),
+        choices=choices,
+        decision=decision,
+        instruction=values.get(CORRECTED_INSTRUCTION) or None,
+        feedback=feedback,
+    )
+
+
+def _created(annotation: Mapping[str, Any], task: str) -> datetime:
+    stamp = annotation.get("created_at")
+    if stamp is None:
+        return datetime.min.replace(tzinfo=UTC)
+    try:
+        created = datetime.fromisoformat(str(stamp))
+    except ValueError as exc:
+        raise AnnotationFileError(f"{task}: created_at {stamp!r} is not a timestamp") from exc
+    return created if created.tzinfo else created.replace(tzinfo=UTC)
+
+
+def _results(result: object, kinds: Mapping[str, str], task: str) -> dict[str, str]:
+    """Each control's answer: the one choice, or the text, as a string."""
+    if not isinstance(result, list):
+        raise AnnotationFileError(f"{task}: the annotation's 'result' must be a list")
+    values: dict[str, str] = {}
+    for index, region in enumerate(result):
+        where = f"{task}: result {index}"
+        if not isinstance(region, dict):
+            raise AnnotationFileError(f"{where}: not a JSON object")
+        control = region.get("from_name")
+        if not isinstance(control, str) or control not in kinds:
+            raise AnnotationFileError(
+                f"{where}: from_name {control!r} is not a control of the ScanHD labelling config"
+            )
+        kind = kinds[control]
+        if region.get("type") != kind or region.get("to_name") != IMAGE:
+            raise AnnotationFileError(
+                f"{where} ({control}): expected type '{kind}' on '{IMAGE}', "
+                f"got type {region.get('type')!r} on {region.get('to_name')!r}"
+            )
+        if control in values:
+            raise AnnotationFileError(f"{where}: a second answer for '{control}'")
+        values[control] = _answer(region.get("value"), kind, f"{where} ({control})")
+    return values
+
+
+def _answer(value: object, kind: str, where: str) -> str:
+    key = "choices" if kind == CHOICES else "text"
+    answer = value.get(key) if isinstance(value, dict) else None
+    if not isinstance(answer, list) or not all(isinstance(part, str) for part in answer):
+        raise AnnotationFileError(f"{where}: value.{key} must be a list of strings")
+    if kind == CHOICES and len(answer) != 1:
+        raise AnnotationFileError(f"{where}: exactly one choice expected, got {answer}")
+    return "\n".join(part.strip() for part in answer).strip()
+
+
+def _level(spec: ParameterSpec, choice: str, task: str) -> Level:
+    for level in spec.levels:
+        if str(level) == choice:
+            return level
+    raise AnnotationFileError(
+        f"{task}: parameter {spec.name}: {choice!r} is not a level of the sensor profile "
+        f"(allowed: {', '.join(spec.keys)})"
+    )
+
+
+def _one_of(choice: str | None, allowed: tuple[str, ...], what: str, task: str) -> str | None:
+    if choice is not None and choice not in allowed:
+        raise AnnotationFileError(f"{task}: {what} {choice!r} is not one of {', '.join(allowed)}")
+    return choice
+
+
+def _annotator(annotation: Mapping[str, Any], task: str) -> str:
+    """``labelstudio:<email or id>`` of whoever completed the annotation."""
+    author = annotation.get("completed_by")
+    if isinstance(author, dict):
+        author = author.get("email") or author.get("id")
+    if isinstance(author, bool) or not isinstance(author, int | str) or author == "":
+        raise AnnotationFileError(
+            f"{task}: the annotation does not say who completed it; pass --reviewer"
+        )
+    name = f"{REVIEWER_PREFIX}{author}"
+    if len(name) > MAX_REVIEWER_LENGTH:
+        raise AnnotationFileError(f"{task}: annotator name longer than {MAX_REVIEWER_LENGTH}")
+    return name
+
+
+def _verdict(session: Session, entry: Annotated, profile: SensorProfile) -> VerdictInput:
+    """The verdict the annotation means for the item as it stands."""
+    try:
+        subject = subject_of(session, queue.get_item(session, entry.item_id))
+    except ScanHDError as exc:
+        raise AnnotationFileError(f"{entry.task}: {exc}") from exc
+    if entry.decision == "reject":
+        return VerdictInput("reject", feedback=entry.feedback)
+    missing = [name for name in profile.names if name not in entry.choices]
+    if missing:
+        raise AnnotationFileError(f"{entry.task}: no level chosen for {', '.join(missing)}")
+    changed = sorted(
+        name for name in profile.names if entry.choices[name] != subject.parameters.get(name)
+    )
+    instruction = entry.instruction if entry.instruction != subject.instruction else None
+    decision = entry.decision or ("revise" if changed or instruction else "accept")
+    if decision == "accept" and (changed or instruction):
+        what = ", ".join(changed + (["the instruction"] if instruction else []))
+        raise AnnotationFileError(
+            f"{entry.task}: decision 'accept' but {what} changed; choose revise or no decision"
+        )
+    if decision == "revise" and not (changed or instruction):
+        raise AnnotationFileError(f"{entry.task}: decision 'revise' but nothing was corrected")
+    if decision == "accept":
+        return VerdictInput("accept", feedback=entry.feedback)
+    return VerdictInput(
+        "revise",
+        parameters=dict(entry.choices) if changed else None,
+        instruction=instruction,
+        feedback=entry.feedback,
+    )
