@@ -19,6 +19,7 @@ from typing import Any
 from PIL import Image
 
 from app.flywheel_cli import add_flywheel_commands
+from app.labelstudio_cli import add_labelstudio_commands
 from app.service_cli import add_service_commands
 from flywheel.models import train_model
 from flywheel.synth.world import default_world, generate_world
@@ -116,6 +117,7 @@ def _parser() -> argparse.ArgumentParser:
     recommend.set_defaults(handler=_recommend)
     add_service_commands(commands)
     add_flywheel_commands(commands)
+    add_labelstudio_commands(commands)
     return parser
 
 

@@ -1,0 +1,87 @@
+"""``scanhd labelstudio export|import``: the review queue in and out of Label Studio."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from app.checking import build_sample_checker
+from app.service_cli import CommandError, _session, command_settings
+from flywheel.labelstudio.annotations import import_annotations
+from flywheel.labelstudio.config import labelling_config
+from flywheel.labelstudio.tasks import PhotoLinks, export_tasks
+from flywheel.store.photos import PhotoStore, _write_atomically
+from scanhd.profile import load_profile
+
+DEFAULT_EXPORT_LIMIT = 1000
+
+
+def add_labelstudio_commands(commands: Any) -> None:
+    labelstudio = commands.add_parser("labelstudio", help="review queue items in Label Studio")
+    actions = labelstudio.add_subparsers(required=True, metavar="ACTION")
+    export = actions.add_parser("export", help="write queue items as Label Studio tasks")
+    export.add_argument("--out", required=True, type=Path, help="tasks JSON file to write")
+    export.add_argument("--config", type=Path, help="also write the labelling config (XML) here")
+    export.add_argument(
+        "--limit", type=int, default=DEFAULT_EXPORT_LIMIT, help="at most this many items"
+    )
+    export.add_argument(
+        "--photos-url-prefix", help="the service's base URL for photo links (default: HOST:PORT)"
+    )
+    export.add_argument(
+        "--embed-photos", action="store_true", help="put photos in the tasks as data: URIs"
+    )
+    export.set_defaults(handler=_export)
+    importing = actions.add_parser("import", help="apply a Label Studio JSON export as verdicts")
+    importing.add_argument("annotations", type=Path, help="Label Studio JSON export")
+    importing.add_argument(
+        "--reviewer", help="record verdicts as this reviewer (default: labelstudio:<annotator>)"
+    )
+    importing.set_defaults(handler=_import)
+
+
+def _export(arguments: argparse.Namespace) -> None:
+    if arguments.limit < 1:
+        raise CommandError("--limit must be at least 1")
+    settings = command_settings()
+    profile = load_profile()
+    photos = PhotoLinks(
+        PhotoStore(settings.data_dir / "photos"),
+        arguments.photos_url_prefix or f"http://{settings.host}:{settings.port}",
+        embed=arguments.embed_photos,
+    )
+    with _session() as session:
+        export = export_tasks(session, profile, photos, limit=arguments.limit)
+    if arguments.config is not None:
+        _write_atomically(arguments.config, labelling_config(profile).encode())
+        print(f"wrote {arguments.config}")
+    _write_atomically(arguments.out, json.dumps(export.tasks, indent=2).encode() + b"\n")
+    print(f"wrote {arguments.out}: {len(export.tasks)} of {export.queued} queue items")
+
+
+def _import(arguments: argparse.Namespace) -> None:
+    try:
+        text = arguments.annotations.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CommandError(f"{arguments.annotations}: cannot be read ({exc})") from exc
+    settings = command_settings()
+    profile = load_profile()
+    with _session() as session:
+        summary = import_annotations(
+            session,
+            text,
+            profile=profile,
+            check_sample=build_sample_checker(profile),
+            round_limit=settings.review_round_limit,
+            lease=settings.review_lease(),
+            reviewer=arguments.reviewer,
+        )
+    counts = ", ".join(f"{summary.decisions[name]} {name}" for name in sorted(summary.decisions))
+    print(
+        f"imported {summary.decisions.total()} verdicts from {arguments.annotations}"
+        + (f" ({counts})" if counts else "")
+        + f"; {summary.requeued} revisions back in the queue"
+        + f"; {summary.skipped} tasks without an annotation skipped"
+    )
