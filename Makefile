@@ -7,10 +7,12 @@ export TRANSFORMERS_OFFLINE := 1
 
 .PHONY: install test lint serve train evaluate bench clean
 
-$(VENV)/.installed: pyproject.toml
+$(VENV)/.installed: pyproject.toml tests/labelstudio-requirements.txt
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -r tests/labelstudio-requirements.txt
+	$(PY) -m pip install --quiet --no-deps label-studio-sdk==2.1.2
 	touch $@
 
 install: $(VENV)/.installed
