@@ -9,27 +9,23 @@ from fastapi.concurrency import run_in_threadpool
 from sqlalchemy.orm import Session
 
 from app.deps import ReviewerCaller, SessionDep, StateDep
+from app.reviewing import deciding, item_rows
 from app.routers.public import review_item_public, sample_public
 from app.routers.responses import errors
 from app.schemas import ReviewItemPublic, ReviewQueuePublic, VerdictCreate, VerdictPublic
 from app.state import ServiceState
 from flywheel.review import queue
-from flywheel.review.verdicts import FeedbackNote, VerdictInput, decide
+from flywheel.review.verdicts import FeedbackNote, VerdictInput
 from flywheel.store.database import transaction
 from flywheel.store.keys import Caller
-from flywheel.store.models import RecommendationRecord, ReviewItem, Sample
+from flywheel.store.models import ReviewItem
 
 router = APIRouter(prefix="/v1/review", tags=["review"])
 
 
 def item_public(session: Session, item: ReviewItem) -> ReviewItemPublic:
-    sample = session.get(Sample, item.sample_id) if item.sample_id else None
-    recommendation = (
-        session.get(RecommendationRecord, item.recommendation_id)
-        if item.recommendation_id
-        else None
-    )
-    return review_item_public(item, sample, recommendation)
+    rows = item_rows(session, item)
+    return review_item_public(rows.item, rows.sample, rows.recommendation)
 
 
 @router.get(
@@ -106,22 +102,11 @@ def _decide(
         instruction=body.instruction,
         feedback=tuple(FeedbackNote(note.criterion, note.note) for note in body.feedback),
     )
-    with transaction(state.sessions) as session:
-        outcome = decide(
-            session,
-            item_id,
-            caller.name,
-            verdict,
-            profile=state.profile,
-            check_sample=state.flywheel.check_sample,
-            round_limit=state.settings.review_round_limit,
-        )
-        result = VerdictPublic(
+    with deciding(state, item_id, caller.name, verdict) as outcome:
+        return VerdictPublic(
             verdict_id=outcome.verdict.id,
             item_id=item_id,
             decision=body.decision,
             sample=sample_public(outcome.sample) if outcome.sample is not None else None,
             requeued_item_id=outcome.requeued.id if outcome.requeued is not None else None,
         )
-    state.flywheel.changed()
-    return result
