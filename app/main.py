@@ -18,6 +18,7 @@ from app.observability import ObservabilityMiddleware, configure_logging
 from app.recommending import Recommending
 from app.registry import ModelRegistry
 from app.routers import feedback, models, ops, recommend, recommendations, review, samples
+from app.routers.review_page import router as review_page_router
 from app.settings import Settings, get_settings
 from app.state import ServiceState
 from flywheel.store.database import ensure_at_head, make_engine, session_factory
@@ -96,6 +97,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handlers(app)
     for module in (recommend, feedback, recommendations, models, review, samples, ops):
         app.include_router(module.router)
+    app.include_router(review_page_router)
     app.add_middleware(BodyLimitMiddleware, max_image_bytes=settings.max_image_bytes)
     app.add_middleware(ObservabilityMiddleware)
     return app

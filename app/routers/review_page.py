@@ -1,0 +1,223 @@
+"""The review page at ``/review``: server-rendered HTML over the same queue and verdict functions
+as the JSON review API, signed in with an API key kept in a cookie."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Coroutine
+from pathlib import Path
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, Form, Request
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import FileResponse, RedirectResponse, Response
+from fastapi.routing import APIRoute
+from fastapi.templating import Jinja2Templates
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.deps import SessionDep, StateDep
+from app.errors import status_of
+from app.review_session import SignInRequired, forget_key, keep_key, page_caller, sign_in
+from app.review_view import PARAMETER_FIELD, item_view, verdict_from_form
+from app.reviewing import deciding, item_rows
+from app.state import ServiceState
+from flywheel.errors import AuthenticationError, PermissionDeniedError
+from flywheel.review import queue
+from flywheel.review.verdicts import CRITERIA
+from flywheel.store.database import transaction
+from flywheel.store.keys import Caller
+from flywheel.store.models import ReviewItem, Sample, Verdict, utc_now
+from scanhd.errors import ScanHDError
+
+PACKAGE = Path(__file__).resolve().parent.parent
+templates = Jinja2Templates(directory=PACKAGE / "templates")
+templates.env.globals.update(criteria=CRITERIA, parameter_field=PARAMETER_FIELD)
+
+
+class PageRoute(APIRoute):
+    """Pages answer with HTML: no valid cookie redirects to sign-in, a domain error is a page."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handle = super().get_route_handler()
+
+        async def handle_page(request: Request) -> Response:
+            try:
+                return await handle(request)
+            except SignInRequired:
+                response = RedirectResponse("/review/sign-in", status_code=303)
+                forget_key(response)
+                return response
+            except ScanHDError as exc:
+                status, _ = status_of(exc)
+                if status >= 500:
+                    raise
+                return page(request, "error.html", {"message": str(exc)}, status)
+
+        return handle_page
+
+
+router = APIRouter(
+    prefix="/review", tags=["review page"], include_in_schema=False, route_class=PageRoute
+)
+
+
+def page(request: Request, name: str, context: dict[str, Any], status_code: int = 200) -> Response:
+    caller = getattr(request.state, "caller", None)
+    return templates.TemplateResponse(
+        request, name, {"reviewer": caller, **context}, status_code=status_code
+    )
+
+
+def see_other(url: str) -> RedirectResponse:
+    return RedirectResponse(url, status_code=303)
+
+
+PageCaller = Annotated[Caller, Depends(page_caller)]
+
+
+@router.get("/review.css")
+def stylesheet() -> FileResponse:
+    return FileResponse(PACKAGE / "static" / "review.css", media_type="text/css")
+
+
+@router.get("/sign-in")
+def sign_in_form(request: Request) -> Response:
+    return page(request, "sign_in.html", {})
+
+
+@router.post("/sign-in")
+def submit_sign_in(
+    request: Request, session: SessionDep, api_key: Annotated[str, Form()] = ""
+) -> Response:
+    try:
+        caller = sign_in(session, api_key)
+    except (AuthenticationError, PermissionDeniedError) as exc:
+        status, _ = status_of(exc)
+        return page(request, "sign_in.html", {"error": str(exc)}, status)
+    request.state.caller = caller.name
+    response = see_other("/review")
+    keep_key(response, request, api_key)
+    return response
+
+
+@router.post("/sign-out")
+def sign_out() -> Response:
+    response = see_other("/review/sign-in")
+    forget_key(response)
+    return response
+
+
+@router.get("")
+def queue_page(
+    request: Request, session: SessionDep, caller: PageCaller, decided: str | None = None
+) -> Response:
+    listing = queue.list_queue(session, limit=200)
+    claimed = session.scalars(
+        select(ReviewItem)
+        .where(ReviewItem.status == "claimed", ReviewItem.lease_expires_at >= utc_now())
+        .order_by(ReviewItem.lease_expires_at)
+    ).all()
+    return page(
+        request,
+        "queue.html",
+        {
+            "waiting": [item_rows(session, item) for item in listing.items],
+            "count": listing.count,
+            "claimed": [item_rows(session, item) for item in claimed],
+            "decided": _last_verdict(session, decided),
+        },
+    )
+
+
+@router.get("/items/{item_id}")
+def item_page(request: Request, state: StateDep, item_id: str, caller: PageCaller) -> Response:
+    return render_item(request, state, item_id, caller)
+
+
+@router.get("/items/{item_id}/photo")
+def item_photo(state: StateDep, session: SessionDep, item_id: str, caller: PageCaller) -> Response:
+    rows = item_rows(session, queue.get_item(session, item_id))
+    data, media_type = state.photos.read(session, rows.subject.photo_sha256)
+    return Response(data, media_type=media_type, headers={"Cache-Control": "private, max-age=3600"})
+
+
+@router.post("/items/{item_id}/claim")
+def claim_item(request: Request, state: StateDep, item_id: str, caller: PageCaller) -> Response:
+    def claim() -> None:
+        with transaction(state.sessions) as session:
+            queue.claim(session, item_id, caller.name, state.settings.review_lease())
+
+    return act(request, state, item_id, caller, claim, f"/review/items/{item_id}")
+
+
+@router.post("/items/{item_id}/release")
+def release_item(request: Request, state: StateDep, item_id: str, caller: PageCaller) -> Response:
+    def release() -> None:
+        with transaction(state.sessions) as session:
+            queue.release(session, item_id, caller.name)
+
+    return act(request, state, item_id, caller, release, "/review")
+
+
+@router.post("/items/{item_id}/verdict")
+async def submit_verdict(
+    request: Request, state: StateDep, item_id: str, caller: PageCaller
+) -> Response:
+    form = {name: value for name, value in (await request.form()).items() if isinstance(value, str)}
+
+    def decide() -> None:
+        with state.sessions() as session:
+            rows = item_rows(session, queue.get_item(session, item_id))
+        with deciding(state, item_id, caller.name, verdict_from_form(form, rows, state.profile)):
+            pass
+
+    then = f"/review?decided={item_id}"
+    return await run_in_threadpool(act, request, state, item_id, caller, decide, then)
+
+
+def act(
+    request: Request,
+    state: ServiceState,
+    item_id: str,
+    caller: Caller,
+    action: Callable[[], None],
+    then: str,
+) -> Response:
+    """Run an action and redirect to ``then``; a refusal shows the item with the reason."""
+    try:
+        action()
+    except ScanHDError as exc:
+        status, _ = status_of(exc)
+        if status >= 500 or status == 404:
+            raise
+        return render_item(request, state, item_id, caller, error=str(exc), status_code=status)
+    return see_other(then)
+
+
+def render_item(
+    request: Request,
+    state: ServiceState,
+    item_id: str,
+    caller: Caller,
+    *,
+    error: str | None = None,
+    status_code: int = 200,
+) -> Response:
+    with state.sessions() as session:
+        view = item_view(
+            item_rows(session, queue.get_item(session, item_id)), state.profile, caller
+        )
+        return page(request, "item.html", {"view": view, "error": error}, status_code)
+
+
+def _last_verdict(session: Session, item_id: str | None) -> tuple[Verdict, Sample | None] | None:
+    """The verdict just given on ``item_id`` and the sample it left, for the queue's notice."""
+    if item_id is None:
+        return None
+    verdict = session.scalar(
+        select(Verdict).where(Verdict.item_id == item_id).order_by(Verdict.created_at.desc())
+    )
+    if verdict is None:
+        return None
+    sample_id = verdict.revision_id or verdict.sample_id
+    return verdict, session.get(Sample, sample_id) if sample_id else None
