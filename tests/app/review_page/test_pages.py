@@ -1,0 +1,189 @@
+"""The review page over the real app and database (both backends): sign-in, refusals, pages."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from flywheel.review import queue
+from flywheel.store import keys
+from flywheel.store.database import transaction
+from scanhd.profile import SensorProfile
+from tests.app.review_page.conftest import queue_saturated_scan, review_item_of
+from tests.app.service.conftest import Service
+
+
+def sign_in(service: Service, name: str = "reviewer", base: str = "") -> Any:
+    return service.client.post(
+        f"{base}/review/sign-in", data={"api_key": service.keys[name]}, follow_redirects=False
+    )
+
+
+@pytest.fixture
+def queued_item(service: Service, photo: bytes) -> dict[str, Any]:
+    sample_id = queue_saturated_scan(service.client, service.keys["cell"], photo)
+    return review_item_of(service.client, service.keys["reviewer"], sample_id)
+
+
+def test_sign_in_keeps_the_key_in_a_strict_http_only_cookie(service: Service) -> None:
+    response = sign_in(service)
+    assert (response.status_code, response.headers["location"]) == (303, "/review")
+    cookie = response.headers["set-cookie"]
+    assert cookie.startswith(f"scanhd_review_key={service.keys['reviewer']};")
+    for attribute in ("HttpOnly", "Path=/review", "SameSite=strict"):
+        assert attribute in cookie
+    assert "Secure" not in cookie
+
+    page = service.client.get("/review")
+    assert page.status_code == 200
+    assert "Signed in as <strong>reviewer</strong>" in page.text
+    assert service.keys["reviewer"] not in page.text
+
+    signed_out = service.client.post("/review/sign-out", follow_redirects=False)
+    assert signed_out.headers["location"] == "/review/sign-in"
+    assert service.client.get("/review", follow_redirects=False).status_code == 303
+    assert "Secure" in sign_in(service, base="https://testserver").headers["set-cookie"]
+
+
+@pytest.mark.parametrize(
+    ("key", "status", "message"),
+    [
+        ("shd_0123456789ab_not-a-real-secret", 401, "the API key is not valid"),
+        ("", 401, "an API key is required"),
+        ("cell", 403, "has role cell; this needs role reviewer"),
+    ],
+)
+def test_a_bad_key_shows_the_sign_in_page_with_the_reason(
+    service: Service, key: str, status: int, message: str
+) -> None:
+    plain = service.keys.get(key, key)
+    response = service.client.post(
+        "/review/sign-in", data={"api_key": plain}, follow_redirects=False
+    )
+    assert response.status_code == status
+    assert message in response.text
+    assert 'id="api-key"' in response.text
+    assert "set-cookie" not in response.headers
+    assert not plain or plain not in response.text
+
+
+def test_admins_may_sign_in_and_a_revoked_key_ends_the_page_session(service: Service) -> None:
+    assert sign_in(service, "admin").status_code == 303
+    assert service.client.get("/review").status_code == 200
+    with transaction(service.state.sessions) as session:
+        keys.revoke_key(session, "admin")
+    response = service.client.get("/review", follow_redirects=False)
+    assert (response.status_code, response.headers["location"]) == (303, "/review/sign-in")
+    assert 'scanhd_review_key=""' in response.headers["set-cookie"]
+
+
+def test_every_page_without_a_valid_cookie_redirects_to_sign_in(
+    service: Service, queued_item: dict[str, Any]
+) -> None:
+    item = f"/review/items/{queued_item['id']}"
+    for method, path in [
+        ("GET", "/review"),
+        ("GET", item),
+        ("GET", f"{item}/photo"),
+        ("POST", f"{item}/claim"),
+        ("POST", f"{item}/verdict"),
+    ]:
+        response = service.client.request(method, path, follow_redirects=False)
+        assert (response.status_code, response.headers["location"]) == (303, "/review/sign-in")
+    with service.session() as session:
+        assert queue.get_item(session, queued_item["id"]).status == "open"
+
+
+def test_refused_actions_show_the_item_with_the_reason_and_its_status(
+    service: Service, queued_item: dict[str, Any]
+) -> None:
+    item = f"/review/items/{queued_item['id']}"
+    sign_in(service)
+    unclaimed = service.client.post(f"{item}/verdict", data={"decision": "accept"})
+    assert unclaimed.status_code == 409
+    assert "is not claimed by reviewer; claim it first" in unclaimed.text
+    assert queued_item["sample"]["instruction"] in unclaimed.text
+
+    claimed = service.client.post(f"{item}/claim", follow_redirects=False)
+    assert (claimed.status_code, claimed.headers["location"]) == (303, item)
+    assert 'id="release"' in service.client.get(item).text
+    taken = service.client.post(
+        f"{item}/claim", headers={"Cookie": f"scanhd_review_key={service.keys['admin']}"}
+    )
+    assert taken.status_code == 409
+    assert "is claimed by reviewer" in taken.text
+
+    bad_level = service.client.post(
+        f"{item}/verdict", data={"decision": "revise", "parameter.exposure_time": "90"}
+    )
+    assert bad_level.status_code == 422
+    assert "exposure_time" in bad_level.text
+    unchanged = service.client.post(f"{item}/verdict", data={"decision": "revise"})
+    assert unchanged.status_code == 422
+    assert "a revision needs corrected parameters or instruction" in unchanged.text
+    with service.session() as session:
+        assert queue.get_item(session, queued_item["id"]).status == "claimed"
+
+    accepted = service.client.post(
+        f"{item}/verdict",
+        data={"decision": "accept", "criterion": "other", "note": "glare was the cell's"},
+        follow_redirects=False,
+    )
+    assert accepted.headers["location"] == f"/review?decided={queued_item['id']}"
+    notice = service.client.get(accepted.headers["location"]).text
+    assert "Recorded <strong>accept</strong>" in notice
+    assert "is now <strong>canonical</strong>" in notice
+    sample = service.client.get(
+        f"/v1/samples/{queued_item['sample']['id']}", headers=service.headers("reviewer")
+    ).json()
+    assert sample["status"] == "canonical"
+    assert (
+        sample["history"][-1]["reason"] == "review accept by reviewer (other: glare was the cell's)"
+    )
+    assert service.client.get(item).status_code == 200  # a decided item still shows
+    assert service.client.get("/review/items/nonexistent").status_code == 404
+
+
+def test_a_live_item_shows_scores_and_the_suggestion_and_serves_its_photo(
+    service: Service, photo: bytes, profile: SensorProfile
+) -> None:
+    answer = service.recommend(photo).json()
+    suggested = {"exposure_time": 60, "light_intensity": "low"}
+    with transaction(service.state.sessions) as session:
+        row = queue.enqueue(
+            session,
+            source="live",
+            reasons=[{"name": "review_recommended", "passed": False, "reason": "low margins"}],
+            uncertainty=0.7,
+            recommendation_id=answer["recommendation_id"],
+        )
+        # What a refiner proposes (set here, as the recommendation may already be queued).
+        row.suggestion = {
+            "parameters": suggested,
+            "instruction": "inspect the solder joints closely",
+            "rationale": "mirror-like pads saturate at long exposures",
+        }
+        item = row.id
+    sign_in(service)
+    service.client.post(f"/review/items/{item}/claim")
+    page = service.client.get(f"/review/items/{item}").text
+    for name, choice in answer["parameters"].items():
+        for score in choice["scores"].values():
+            assert f"{score:.3f}" in page
+        assert f"{choice['margin']:.3f}" in page
+        assert profile.spec(name).label in page
+    assert "mirror-like pads saturate at long exposures" in page
+    assert '<option value="60" selected>' in page
+    assert '<option value="low" selected>' in page
+    assert "inspect the solder joints closely</textarea>" in page
+
+    served = service.client.get(f"/review/items/{item}/photo")
+    assert (served.status_code, served.headers["content-type"]) == (200, "image/jpeg")
+    assert served.content == photo
+
+
+def test_the_page_stays_out_of_the_openapi_document(service: Service) -> None:
+    paths = service.client.get("/openapi.json").json()["paths"]
+    assert "/v1/review/queue" in paths
+    assert not [path for path in paths if path.startswith("/review")]
