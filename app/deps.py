@@ -39,6 +39,10 @@ def get_caller(
     api_key: Annotated[str | None, Security(api_key_header)],
 ) -> Caller:
     caller = authenticate(session, api_key)
+    # End the read so its connection goes back to the pool while the request works: a
+    # recommend opens its own session to store, and holding two connections per request ran
+    # the pool dry at concurrency 32 (requests waited out the 30 s pool timeout, then 500).
+    session.rollback()
     request.state.caller = caller.name
     return caller
 
