@@ -19,6 +19,7 @@ from app.registry import ModelRegistry
 from app.settings import Settings
 from flywheel.errors import ConflictError
 from flywheel.retraining import Kind, Retrainer, RetrainPolicy, Started
+from flywheel.review.refiner import KnowledgeRefiner, Refiner
 from flywheel.review.verdicts import CheckSample
 from flywheel.store.models import RetrainJob, SampleEvent
 from flywheel.store.photos import PhotoStore
@@ -45,6 +46,7 @@ class FlywheelRuntime:
         self._settings = settings
         self._registry = registry
         self.check_sample = check_sample
+        self.refiner: Refiner = KnowledgeRefiner(profile)
         self.retrainer = Retrainer(
             sessions,
             encoder,

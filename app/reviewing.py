@@ -57,5 +57,6 @@ def deciding(
             profile=state.profile,
             check_sample=state.flywheel.check_sample,
             round_limit=state.settings.review_round_limit,
+            refiner=state.flywheel.refiner,
         )
     state.flywheel.changed()

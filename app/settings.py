@@ -73,10 +73,6 @@ class Settings(BaseSettings):
     retrain_every_minutes: float = Field(0, ge=0)
     """Also retrain on this period when anything changed (0: never on time)."""
 
-    refiner_auto_accept: bool = False
-    """Let the refiner's suggestion become canonical without a reviewer when it passes every
-    check (off: a reviewer always decides)."""
-
     def review_lease(self) -> timedelta:
         return timedelta(minutes=self.review_lease_minutes)
 

@@ -13,6 +13,7 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from flywheel.review import queue
+from flywheel.review.refiner import Refiner, suggestion_for
 from flywheel.review.routing import route_checked
 from flywheel.review.verdicts import CheckSample
 from flywheel.store import samples
@@ -20,7 +21,12 @@ from flywheel.store.models import Feedback, RecommendationRecord, ReviewItem, Sa
 
 
 def intake_feedback(
-    session: Session, sample: Sample, feedback: Feedback, check_sample: CheckSample, actor: str
+    session: Session,
+    sample: Sample,
+    feedback: Feedback,
+    check_sample: CheckSample,
+    actor: str,
+    refiner: Refiner | None = None,
 ) -> ReviewItem | None:
     """Check a feedback triplet and route it; returns its queue item, if it got one."""
     results = check_sample(session, sample)
@@ -39,7 +45,7 @@ def intake_feedback(
             }
         )
     if not trigger:
-        return route_checked(session, sample, results, actor=actor)
+        return route_checked(session, sample, results, actor=actor, refiner=refiner)
     samples.record_checks(session, sample, results)
     failing = [result for result in results if not result["passed"]]
     reason = "; ".join(item["reason"] for item in trigger)
@@ -50,6 +56,7 @@ def intake_feedback(
         reasons=trigger + failing,
         uncertainty=1.0 if feedback.outcome != "ok" else 0.5,
         sample_id=sample.id,
+        suggestion=suggestion_for(refiner, sample, failing, outcome=feedback.outcome),
     )
 
 

@@ -51,7 +51,14 @@ def _record(state: ServiceState, body: FeedbackCreate, caller: Caller) -> Feedba
             )
             if new:
                 sample = samples.get_sample(session, row.sample_id)
-                intake_feedback(session, sample, row, state.flywheel.check_sample, caller.name)
+                intake_feedback(
+                    session,
+                    sample,
+                    row,
+                    state.flywheel.check_sample,
+                    caller.name,
+                    state.flywheel.refiner,
+                )
             public = feedback_public(row)
         state.flywheel.changed()
         return public

@@ -7,6 +7,7 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from flywheel.review import queue
+from flywheel.review.refiner import Refiner, suggestion_for
 from flywheel.store import samples
 from flywheel.store.models import ReviewItem, Sample
 
@@ -19,6 +20,7 @@ def route_checked(
     actor: str,
     round_: int = 0,
     round_limit: int | None = None,
+    refiner: Refiner | None = None,
 ) -> ReviewItem | None:
     """Record the results; returns the queue item when the sample needs a reviewer.
 
@@ -42,4 +44,5 @@ def route_checked(
         uncertainty=max(float(result.get("score") or 0.0) for result in failing),
         sample_id=sample.id,
         round_=round_,
+        suggestion=suggestion_for(refiner, sample, failing),
     )

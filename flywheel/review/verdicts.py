@@ -15,6 +15,7 @@ from sqlalchemy.orm import Session
 
 from flywheel.errors import InvalidInputError
 from flywheel.review import queue
+from flywheel.review.refiner import Refiner
 from flywheel.review.routing import route_checked
 from flywheel.store import samples
 from flywheel.store.models import RecommendationRecord, ReviewItem, Sample, Verdict
@@ -60,6 +61,7 @@ def decide(
     profile: SensorProfile,
     check_sample: CheckSample,
     round_limit: int = DEFAULT_ROUND_LIMIT,
+    refiner: Refiner | None = None,
 ) -> VerdictOutcome:
     """Apply a verdict to an item the reviewer holds (else :class:`ConflictError`)."""
     _validate(verdict, profile)
@@ -90,6 +92,7 @@ def decide(
             actor=reviewer,
             round_=item.round + 1,
             round_limit=round_limit,
+            refiner=refiner,
         )
     row = Verdict(
         item_id=item.id,
@@ -114,11 +117,18 @@ def recheck(
     actor: str,
     round_: int,
     round_limit: int = DEFAULT_ROUND_LIMIT,
+    refiner: Refiner | None = None,
 ) -> ReviewItem | None:
     """Run the checks on a revised sample: canonical if it passes, else back to the queue."""
     results = check_sample(session, sample)
     return route_checked(
-        session, sample, results, actor=actor, round_=round_, round_limit=round_limit
+        session,
+        sample,
+        results,
+        actor=actor,
+        round_=round_,
+        round_limit=round_limit,
+        refiner=refiner,
     )
 
 
