@@ -40,3 +40,4 @@ evaluate: install
 
 bench: install
 	$(PY) -m benchmarks.core
+	$(PY) -m benchmarks.service

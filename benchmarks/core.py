@@ -12,12 +12,12 @@ Run with ``make bench``. Prints each figure beside its target, measured in this 
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 from pathlib import Path
 
 import numpy as np
 
+from benchmarks.figures import at_least, at_most, percentiles_ms, row, section
 from flywheel.synth.world import default_world
 from scanhd.dataset import Dataset, read_dataset
 from scanhd.encoders.cache import EmbeddingCache
@@ -26,10 +26,6 @@ from scanhd.images import read_image
 from scanhd.profile import load_profile
 from scanhd.recommender import ScanHDRecommender
 from scanhd.training import TrainingConfig, embed_dataset, train
-
-
-def _row(name: str, value: float, unit: str, target: str) -> None:
-    print(f"  {name:<48} {value:>12.3f} {unit:<10} {target}")
 
 
 def bench_inference(image_dim: int, text_dim: int, dim: int) -> float:
@@ -48,18 +44,17 @@ def bench_inference(image_dim: int, text_dim: int, dim: int) -> float:
         start = time.perf_counter()
         recommender.scores(images[i % 2048 : i % 2048 + 1], texts[i % 2048 : i % 2048 + 1])
         samples.append(time.perf_counter() - start)
-    single_ms = 1e3 * statistics.median(samples)
-    p99_ms = 1e3 * float(np.percentile(samples, 99))
+    single_ms, p99_ms = percentiles_ms(samples, (50, 99))
     start = time.perf_counter()
     rounds = 5
     for _ in range(rounds):
         for begin in range(0, 2048, 512):
             recommender.scores(images[begin : begin + 512], texts[begin : begin + 512])
     throughput = rounds * 2048 / (time.perf_counter() - start)
-    print(f"hypervector inference (D={dim}, d_o={image_dim}, d_t={text_dim}, 5 memories)")
-    _row("single query, median", single_ms, "ms", "target <= 1 ms")
-    _row("single query, p99", p99_ms, "ms", "")
-    _row("batched (512 per call)", throughput, "queries/s", "target >= 5000 queries/s")
+    section(f"hypervector inference (D={dim}, d_o={image_dim}, d_t={text_dim}, 5 memories)")
+    row("single query, median", single_ms, "ms", at_most(1))
+    row("single query, p99", p99_ms, "ms")
+    row("batched (512 per call)", throughput, "queries/s", at_least(5000))
     return single_ms
 
 
@@ -79,13 +74,13 @@ def bench_encoders(encoder: LiteEncoder, photo: Path, hypervector_ms: float) -> 
     start = time.perf_counter()
     encoder.encode_texts(texts)
     batched_text_ms = 1e3 * (time.perf_counter() - start) / len(texts)
-    print("encoders (lite) beside the hypervector step")
-    _row("photo descriptor, per 640x480 photo", photo_ms, "ms", "")
-    _row("MiniLM, per instruction (one at a time)", text_ms, "ms", "")
-    _row("MiniLM, per instruction (batch of 64)", batched_text_ms, "ms", "")
-    _row("hypervector inference, per query", hypervector_ms, "ms", "")
+    section("encoders (lite) beside the hypervector step")
+    row("photo descriptor, per 640x480 photo", photo_ms, "ms")
+    row("MiniLM, per instruction (one at a time)", text_ms, "ms")
+    row("MiniLM, per instruction (batch of 64)", batched_text_ms, "ms")
+    row("hypervector inference, per query", hypervector_ms, "ms")
     total = photo_ms + text_ms + hypervector_ms
-    _row("share of the hypervector step in one answer", 100 * hypervector_ms / total, "%", "")
+    row("share of the hypervector step in one answer", 100 * hypervector_ms / total, "%")
 
 
 def bench_world(dataset: Dataset, data_dir: Path, encoder: LiteEncoder) -> None:
@@ -100,16 +95,17 @@ def bench_world(dataset: Dataset, data_dir: Path, encoder: LiteEncoder) -> None:
     start = time.perf_counter()
     result = train(dataset, profile, encoder, cache, TrainingConfig(), progress=False)
     train_s = time.perf_counter() - start
-    print(f"default world ({len(dataset)} samples)")
-    _row(
+    section(f"default world ({len(dataset)} samples)")
+    row(
         "embedding with the lite encoder (this run)",
         embed_s,
         "s",
-        "target <= 300 s (0 if already cached)",
+        at_most(300),
+        note="0 if already cached",
     )
-    _row("reading cached embeddings", cached_s, "s", "")
-    _row("training from cached embeddings", train_s, "s", "target <= 60 s")
-    _row("validation average Exact", result.metrics["validation"]["average"]["exact"], "%", "")
+    row("reading cached embeddings", cached_s, "s")
+    row("training from cached embeddings", train_s, "s", at_most(60))
+    row("validation average Exact", result.metrics["validation"]["average"]["exact"], "%")
 
 
 def main() -> None:
