@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, StrictStr
+from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, StrictStr, WithJsonSchema
+
+from scanhd.profile import load_profile
 
 LevelValue = StrictInt | StrictFloat | StrictStr
 Outcome = Literal["ok", "saturated", "clipped", "dropouts", "too_sparse", "other"]
@@ -17,6 +19,35 @@ EXAMPLE_PARAMETERS: dict[str, Any] = {
     "cmos_dynamic_range": 5,
     "light_intensity": "normal",
 }
+
+
+MAX_OFFSET = 2**31 - 1
+"""Largest page offset a listing takes (beyond it the databases' integers overflow)."""
+
+LETTER_PATTERN = r"[^\W\d_]"
+"""Somewhere in the text, a letter (documented here; the core's instruction check enforces it)."""
+
+
+def _parameters_schema() -> dict[str, Any]:
+    """The five parameters as the sensor profile defines them: every one, and only its levels.
+
+    The domain check (the profile) enforces this and answers with the offending field; the
+    schema says the same thing so that clients and generated tests know the valid values.
+    """
+    profile = load_profile()
+    return {
+        "type": "object",
+        "properties": {
+            spec.name: {"enum": list(spec.levels), "title": spec.label}
+            for spec in profile.parameters
+        },
+        "required": list(profile.names),
+        "additionalProperties": False,
+    }
+
+
+ScannerParameters = Annotated[dict[str, LevelValue], WithJsonSchema(_parameters_schema())]
+"""All five parameters of the sensor profile, each one of its levels."""
 
 
 class Strict(BaseModel):
@@ -49,6 +80,7 @@ class RecommendFields(Strict):
         max_length=1000,
         description="1 to 1000 characters with at least one letter.",
         examples=["check the solder joints up close"],
+        json_schema_extra={"pattern": LETTER_PATTERN},
     )
     cell_id: str | None = Field(None, min_length=1, max_length=100, examples=["cell-07"])
     client_request_id: str | None = Field(
@@ -62,7 +94,10 @@ class RecommendFields(Strict):
 class RecommendJSON(RecommendFields):
     """The JSON form of ``/v1/recommend``."""
 
-    image_base64: str = Field(description="The photo's bytes (JPEG, PNG, BMP or TIFF), base64.")
+    image_base64: str = Field(
+        description="The photo's bytes (JPEG, PNG, BMP or TIFF), base64.",
+        json_schema_extra={"contentEncoding": "base64"},
+    )
 
 
 class RecommendationPublic(BaseModel):
@@ -77,7 +112,7 @@ class RecommendationPublic(BaseModel):
 
 class FeedbackCreate(Strict):
     recommendation_id: str = Field(min_length=1, max_length=32)
-    parameters_used: dict[str, LevelValue] = Field(
+    parameters_used: ScannerParameters = Field(
         description="All five parameters as used on the scanner.",
         examples=[EXAMPLE_PARAMETERS],
     )
@@ -206,11 +241,15 @@ class FeedbackNoteCreate(Strict):
 
 class VerdictCreate(Strict):
     decision: Decision
-    parameters: dict[str, LevelValue] | None = Field(
+    parameters: ScannerParameters | None = Field(
         None, description="Corrected parameters (revise only).", examples=[EXAMPLE_PARAMETERS]
     )
     instruction: str | None = Field(
-        None, min_length=1, max_length=1000, description="Corrected instruction (revise only)."
+        None,
+        min_length=1,
+        max_length=1000,
+        description="Corrected instruction (revise only).",
+        json_schema_extra={"pattern": LETTER_PATTERN},
     )
     feedback: list[FeedbackNoteCreate] = Field(default_factory=list, max_length=20)
 

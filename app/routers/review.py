@@ -12,7 +12,13 @@ from app.deps import ReviewerCaller, SessionDep, StateDep
 from app.reviewing import deciding, item_rows
 from app.routers.public import review_item_public, sample_public
 from app.routers.responses import errors
-from app.schemas import ReviewItemPublic, ReviewQueuePublic, VerdictCreate, VerdictPublic
+from app.schemas import (
+    MAX_OFFSET,
+    ReviewItemPublic,
+    ReviewQueuePublic,
+    VerdictCreate,
+    VerdictPublic,
+)
 from app.state import ServiceState
 from flywheel.review import queue
 from flywheel.review.verdicts import FeedbackNote, VerdictInput
@@ -38,7 +44,7 @@ def read_queue(
     session: SessionDep,
     caller: ReviewerCaller,
     limit: Annotated[int, Query(ge=1, le=200)] = 50,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
 ) -> ReviewQueuePublic:
     page = queue.list_queue(session, limit=limit, offset=offset)
     return ReviewQueuePublic(

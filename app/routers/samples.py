@@ -11,7 +11,7 @@ from sqlalchemy import func, select
 from app.deps import ReviewerCaller, SessionDep, StateDep
 from app.routers.public import sample_detail, sample_public
 from app.routers.responses import errors
-from app.schemas import SampleDetail, SamplesPublic
+from app.schemas import MAX_OFFSET, SampleDetail, SamplesPublic
 from flywheel.store import samples
 from flywheel.store.models import Sample
 
@@ -34,7 +34,7 @@ def list_samples(
     provenance: Provenance = None,
     key: Annotated[str | None, Query(max_length=200)] = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
 ) -> SamplesPublic:
     conditions = [
         column == value
