@@ -219,3 +219,13 @@ def test_every_accepted_format_is_answered_and_stored_by_type(service: Service) 
         assert service.recommend(data).status_code == 200, fmt
         assert any(path.suffix == f".{extension}" for path in service.photo_files())
     assert service.count(RecommendationRecord) == 4
+
+
+@pytest.mark.parametrize("path", ["/v1/review/queue", "/v1/samples"])
+def test_page_offsets_beyond_the_databases_integers_are_422(service: Service, path: str) -> None:
+    headers = service.headers("admin")
+    assert (
+        service.client.get(path, params={"offset": 2**31 - 1}, headers=headers).status_code == 200
+    )
+    response = service.client.get(path, params={"offset": 2**63}, headers=headers)
+    assert_error(response, 422, "validation_error")
