@@ -10,6 +10,7 @@ from prometheus_client.parser import text_string_to_metric_families
 
 from app.main import create_app
 from app.settings import Settings
+from flywheel.errors import DatabaseNotReadyError
 from flywheel.store.database import UPGRADE_HINT, upgrade
 from flywheel.store.models import Sample
 from tests.app.service.conftest import Artifact, Service, register, role_keys, running
@@ -82,7 +83,7 @@ def test_metrics_count_requests_recommendations_and_the_queue(
 
 def test_the_app_refuses_a_database_not_at_head(blank_database: str, tmp_path: Path) -> None:
     app = create_app(Settings(data_dir=tmp_path, database_url=blank_database))
-    with pytest.raises(Exception, match=UPGRADE_HINT), TestClient(app):
+    with pytest.raises(DatabaseNotReadyError, match=UPGRADE_HINT), TestClient(app):
         pass
     upgrade(blank_database)
     with TestClient(create_app(Settings(data_dir=tmp_path, database_url=blank_database))) as client:
@@ -153,3 +154,12 @@ def test_log_lines_are_json_with_a_request_id_and_no_secrets(
         assert plain.split("_", 2)[2] not in err
     assert base64.b64encode(photo[:300]).decode()[:200] not in err
     assert photo[100:160].decode("latin-1") not in err
+
+
+def test_unknown_routes_and_methods_answer_with_the_error_body(service: Service) -> None:
+    missing = service.client.get("/v1/nothing-here")
+    assert missing.status_code == 404
+    assert missing.json()["error"]["code"] == "not_found"
+    wrong_method = service.client.get("/v1/recommend", headers=service.headers("cell"))
+    assert wrong_method.status_code == 405
+    assert set(wrong_method.json()["error"]) >= {"code", "message"}

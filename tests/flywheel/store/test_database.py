@@ -67,7 +67,7 @@ def test_the_models_agree_with_the_migrated_schema(backend: str) -> None:
     assert differences == []
 
 
-def test_an_unreachable_database_is_not_ready(postgres_binaries: object) -> None:
+def test_an_unreachable_database_is_not_ready() -> None:
     engine = make_engine("postgresql+psycopg://postgres@127.0.0.1:1/absent?connect_timeout=2")
     try:
         with pytest.raises(DatabaseNotReadyError, match="cannot be reached"):
