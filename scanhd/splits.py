@@ -66,3 +66,19 @@ def subsample_keys(keys: Sequence[str], indices: IntArray, fraction: float, seed
     keep_count = max(1, round(fraction * len(distinct)))
     kept = {distinct[i] for i in rng.permutation(len(distinct))[:keep_count]}
     return np.array([i for i in indices if keys[i] in kept], dtype=np.int64)
+
+
+def key_folds(keys: Sequence[str], folds: int, seed: int) -> IntArray:
+    """Fold number ``0 .. folds - 1`` of every row, by key: ``(n,)``.
+
+    Keys are dealt round-robin in a seeded random order, so fold sizes differ by at most one key
+    and all views of a key share a fold. ``folds`` is capped at the number of distinct keys.
+    """
+    if folds < 2:
+        raise ValueError("k-fold needs at least two folds")
+    distinct = sorted(set(keys))
+    if len(distinct) < 2:
+        raise ValueError("k-fold by key needs at least two distinct keys")
+    order = np.random.default_rng(seed).permutation(len(distinct))
+    fold_of = {distinct[i]: rank % min(folds, len(distinct)) for rank, i in enumerate(order)}
+    return np.array([fold_of[key] for key in keys], dtype=np.int64)

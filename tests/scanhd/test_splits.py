@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from scanhd.splits import factor_split, key_split, subsample_keys
+from scanhd.splits import factor_split, key_folds, key_split, subsample_keys
 
 
 def test_key_split_keeps_every_key_on_one_side() -> None:
@@ -50,3 +50,17 @@ def test_subsample_keys_takes_whole_keys() -> None:
     kept = {keys[i] for i in half}
     assert all(keys[i] in kept for i in half) and len(kept) == 5
     assert subsample_keys(keys, indices, 1.0, seed=0).tolist() == indices.tolist()
+
+
+def test_key_folds_keep_keys_together_and_balance_the_folds() -> None:
+    keys = [f"k{i // 3}" for i in range(3 * 11)]
+    folds = key_folds(keys, 5, seed=2)
+    assert folds.shape == (33,)
+    for key in set(keys):
+        assert len({int(folds[i]) for i, k in enumerate(keys) if k == key}) == 1
+    per_fold = np.bincount(folds, minlength=5) // 3
+    assert per_fold.max() - per_fold.min() <= 1 and per_fold.sum() == 11
+    assert np.array_equal(folds, key_folds(keys, 5, seed=2))
+    assert len(set(key_folds(["a", "a", "b"], 5, seed=0).tolist())) == 2
+    with pytest.raises(ValueError, match="two distinct keys"):
+        key_folds(["a", "a"], 5, seed=0)
