@@ -1,0 +1,79 @@
+"""Check (vi), the scanning prior knowledge: the parameters follow the canonical rules.
+
+The rules are those of the default world (:mod:`flywheel.knowledge.rules`), applied to the
+slots the instruction expresses on the object the photo shows. The candidates are the objects
+that have the target, the one the instruction names if it names one, otherwise those holding
+at least ``min_share`` of the photo's belief; the parameters pass when they are canonical for
+one of them, so an uncertain recognition between two objects never fails a correct label.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from flywheel.checks.appearance import NO_LABELS, Belief, describe_belief
+from flywheel.checks.instruction import describe
+from flywheel.checks.parser import ParsedInstruction, Unreadable
+from flywheel.checks.results import CheckResult, Criterion
+from flywheel.knowledge import OBJECTS_BY_ID, canonical_parameters, get_object
+
+NAME = Criterion.KNOWLEDGE
+
+
+def check_knowledge(
+    parsed: ParsedInstruction | Unreadable,
+    parameters: Mapping[str, object],
+    belief: Belief,
+    min_share: float,
+) -> CheckResult:
+    """Whether ``parameters`` are canonical for the parsed slots on the object seen."""
+    if isinstance(parsed, Unreadable):
+        return CheckResult.skip(
+            NAME, "instruction unreadable", "the rules need the slots, and none could be read"
+        )
+    if not belief and parsed.object_id is None:
+        return CheckResult.skip(NAME, "no object labels", NO_LABELS)
+    slots = parsed.slots
+    if parsed.object_id is not None:
+        plausible = [parsed.object_id]
+    else:
+        ranked = sorted(belief, key=lambda label: -belief[label])
+        plausible = [label for label in ranked if belief[label] >= min_share] or ranked[:1]
+    known = [label for label in plausible if label in OBJECTS_BY_ID]
+    if not known:
+        return CheckResult.skip(
+            NAME,
+            "object not in the knowledge base",
+            f"the photo shows {describe_belief(belief)}, which the knowledge base does not "
+            "describe; its canonical rules cover the default world's 16 objects",
+        )
+    candidates = []
+    for label in known:
+        try:
+            candidates.append((label, canonical_parameters(slots, get_object(label))))
+        except KeyError:
+            continue
+    if not candidates:
+        return CheckResult.skip(
+            NAME,
+            "target not on the object",
+            f"'{slots.target}' is not a target of {', '.join(known)}, so no rule applies "
+            "(see appearance)",
+        )
+    for label, expected in candidates:
+        if all(parameters.get(name) == value for name, value in expected.items()):
+            return CheckResult.ok(NAME, f"canonical for {describe(slots)} on {label}", score=0.0)
+    label, expected = candidates[0]
+    target = get_object(label).target(slots.target)
+    wrong = [
+        f"{name} is {parameters.get(name)!r} but the rules give {value!r}"
+        for name, value in expected.items()
+        if parameters.get(name) != value
+    ]
+    return CheckResult.fail(
+        NAME,
+        "parameters break the canonical rules",
+        f"{'; '.join(wrong)} (for {describe(slots)}, a {target.size.value} "
+        f"{target.surface.value} region of {label})",
+        float(len(wrong)),
+    )
