@@ -1,0 +1,53 @@
+"""Out-of-sample scores of the ScanHD memories: every row scored by memories that never saw it.
+
+k-fold by key: the memories that score a fold are rebuilt from the other folds only, so no
+view of the row's own key (which shares its label) is in them. Rows whose parameters are not
+levels of the profile have no label to learn from; they are scored but never trained on.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flywheel.checks.triplets import Embeddings
+from scanhd.encoders.base import FloatArray
+from scanhd.profile import SensorProfile
+from scanhd.recommender import ScanHDRecommender
+from scanhd.training import TrainingConfig
+
+IntArray = NDArray[np.int64]
+
+
+def out_of_fold_scores(
+    profile: SensorProfile,
+    embeddings: Embeddings,
+    targets: IntArray,
+    folds: IntArray,
+    config: TrainingConfig,
+) -> list[FloatArray]:
+    """P score blocks ``(n, k_p)``; ``targets`` ``(n, P)`` with -1 rows never learned."""
+    learnable = (targets >= 0).all(axis=1)
+    blocks: list[FloatArray] = [
+        np.zeros((len(embeddings), len(spec.levels)), np.float32) for spec in profile.parameters
+    ]
+    for fold in np.unique(folds):
+        test = folds == fold
+        train = ~test & learnable
+        if not train.any():
+            continue
+        model = fit_memories(
+            profile, embeddings.rows(np.flatnonzero(train)), targets[train], config
+        )
+        for block, scores in zip(
+            blocks, model.scores(embeddings.images[test], embeddings.texts[test]), strict=True
+        ):
+            block[test] = scores
+    return blocks
+
+
+def fit_memories(
+    profile: SensorProfile, embeddings: Embeddings, targets: IntArray, config: TrainingConfig
+) -> ScanHDRecommender:
+    """Memories trained on ``n`` rows with valid ``(n, P)`` level indices."""
+    return config.recommender(profile).fit(embeddings.images, embeddings.texts, targets)
