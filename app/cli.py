@@ -18,6 +18,7 @@ from typing import Any
 
 from PIL import Image
 
+from app.check_cli import add_check_command
 from app.flywheel_cli import add_flywheel_commands
 from app.labelstudio_cli import add_labelstudio_commands
 from app.service_cli import add_service_commands
@@ -116,6 +117,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_encoder_options(recommend, with_name=False)
     recommend.set_defaults(handler=_recommend)
     add_service_commands(commands)
+    add_check_command(commands)
     add_flywheel_commands(commands)
     add_labelstudio_commands(commands)
     return parser
