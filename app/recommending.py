@@ -14,7 +14,7 @@ from functools import lru_cache
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.registry import ModelRegistry
+from app.registry import LoadedModel, ModelRegistry
 from flywheel.intake import intake_recommendation
 from flywheel.store.keys import Caller
 from flywheel.store.models import RecommendationRecord
@@ -22,7 +22,11 @@ from flywheel.store.photos import PhotoStore
 from flywheel.store.records import find_recommendation_by_idempotency, idempotency_key
 from scanhd.encoders.base import Encoder, FloatArray
 from scanhd.images import decode_image, image_format
+from scanhd.recommender import Recommendation
 from scanhd.validation import check_instruction
+
+TEXT_PROJECTION_CACHE_SIZE = 256
+"""Instruction projections kept per worker for the serving version (40 KB each at D = 10,000)."""
 
 
 @dataclass(frozen=True)
@@ -78,6 +82,7 @@ class Recommending:
         self.embed_text: Callable[[str], FloatArray] = lru_cache(maxsize=text_cache_size)(
             self._embed_text
         )
+        self._text_projections: tuple[str, Callable[[str], FloatArray]] | None = None
 
     def recommend(self, request: RecommendInput, caller: Caller) -> Answer:
         """Answer (or replay) one request; bad input raises before anything is stored."""
@@ -97,10 +102,10 @@ class Recommending:
         )
         mark = timings.measure("decode", started)
         image_embedding = self._encoder.encode_images([image])
-        text_embedding = self.embed_text(instruction)
+        self.embed_text(instruction)  # MiniLM on a new instruction; cached after
         mark = timings.measure("encode", mark)
         model = self._registry.current
-        recommendation = model.recommender.recommend(image_embedding, text_embedding)[0]
+        recommendation = self._infer(model, image_embedding, instruction)
         mark = timings.measure("inference", mark)
         output = recommendation.to_json(model.version)
         record = RecommendationRecord(
@@ -138,3 +143,27 @@ class Recommending:
         embedding = self._encoder.encode_texts([instruction])
         embedding.setflags(write=False)
         return embedding
+
+    def _infer(
+        self, model: LoadedModel, image_embedding: FloatArray, instruction: str
+    ) -> Recommendation:
+        """``model.recommender.recommend`` for one pair, with the instruction's projection
+        (a 384 x 10,000 product, the larger half of the inference) cached per model version."""
+        recommender = model.recommender
+        encoder = recommender.encoder_
+        cached = self._text_projections
+        if cached is None or cached[0] != model.version:
+
+            def project(text: str) -> FloatArray:
+                projection = encoder.project_texts(self.embed_text(text))
+                projection.setflags(write=False)
+                return projection
+
+            cached = (model.version, lru_cache(maxsize=TEXT_PROJECTION_CACHE_SIZE)(project))
+            self._text_projections = cached  # a request on another version swaps it back
+        hypervectors = encoder.combine(
+            encoder.project_images(image_embedding), cached[1](instruction)
+        )
+        return recommender.recommend_from_scores(
+            recommender.scores_from_hypervectors(hypervectors)
+        )[0]
