@@ -124,7 +124,9 @@ class ConsistencyChecker:
         parsed: dict[str, ParsedInstruction | Unreadable] = {}
         reports = []
         for row, triplet in enumerate(triplets):
-            reading = parsed.setdefault(triplet.instruction, parse_instruction(triplet.instruction))
+            if triplet.instruction not in parsed:
+                parsed[triplet.instruction] = parse_instruction(triplet.instruction)
+            reading = parsed[triplet.instruction]
             target = _target(reading, triplet.slots)
             named = reading.object_id if isinstance(reading, ParsedInstruction) else None
             belief = judged.beliefs[row]
@@ -191,7 +193,9 @@ class ConsistencyChecker:
         batch_ids = {triplet.id for triplet in triplets}
         views_of: dict[str, list[View]] = {}
         for row, triplet in enumerate(triplets):
-            views_of.setdefault(_key(triplet), []).append(
+            if triplet.key is None:
+                continue
+            views_of.setdefault(triplet.key, []).append(
                 View(triplet.id, triplet.parameters, self._decode(predicted[row]))
             )
         reference_predictions = np.stack(
@@ -204,7 +208,13 @@ class ConsistencyChecker:
                     views.append(
                         View(other.id, other.parameters, self._decode(reference_predictions[row]))
                     )
-        by_id: dict[str, CheckResult] = {}
+        by_id: dict[str, CheckResult] = {
+            triplet.id: CheckResult.skip(
+                Criterion.CROSS_VIEW, "no key", "no key given, so no other views to compare"
+            )
+            for triplet in triplets
+            if triplet.key is None
+        }
         for key, views in views_of.items():
             by_id.update(check_key(key, views, self.config.min_view_agreement))
         return [by_id[triplet.id] for triplet in triplets]

@@ -41,7 +41,9 @@ def test_a_feedback_triplet_without_key_or_slots_is_checked_against_the_referenc
     feedback = Triplet("feedback-1", seen.instruction, seen.parameters)
     (report,) = checker.check([feedback], small_embeddings.rows([0]))
     assert report.result(Criterion.INSTRUCTION).skipped
-    assert report.result(Criterion.CROSS_VIEW).skipped
+    assert (
+        report.result(Criterion.CROSS_VIEW).reason == "no key given, so no other views to compare"
+    )
     assert report.result(Criterion.PHYSICAL).passed
     label = report.result(Criterion.LABEL_ERROR)
     assert not label.skipped and label.score is not None
