@@ -20,6 +20,7 @@ from app.settings import Settings
 from flywheel.errors import ConflictError
 from flywheel.retraining import Kind, Retrainer, RetrainPolicy, Started
 from flywheel.review.refiner import KnowledgeRefiner, Refiner
+from flywheel.review.store_checks import StoreChecker
 from flywheel.review.verdicts import CheckSample
 from flywheel.store.models import RetrainJob, SampleEvent
 from flywheel.store.photos import PhotoStore
@@ -40,12 +41,13 @@ class FlywheelRuntime:
         photos: PhotoStore,
         registry: ModelRegistry,
         settings: Settings,
-        check_sample: CheckSample,
+        checker: StoreChecker,
     ) -> None:
         self._sessions = sessions
         self._settings = settings
         self._registry = registry
-        self.check_sample = check_sample
+        self.checker = checker
+        self.check_sample: CheckSample = checker.check_sample
         self.refiner: Refiner = KnowledgeRefiner(profile)
         self.retrainer = Retrainer(
             sessions,
@@ -89,6 +91,8 @@ class FlywheelRuntime:
     def _execute(self, started: Started) -> None:
         job = self.retrainer.execute(started)
         self._last_finished = time.monotonic()
+        if job.promoted:
+            self.checker.refresh()  # judge new triplets against what is canonical now
         logger.info(
             "retrain finished",
             extra={

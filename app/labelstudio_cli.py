@@ -7,12 +7,14 @@ import json
 from pathlib import Path
 from typing import Any
 
-from app.checking import build_sample_checker
-from app.service_cli import CommandError, _session, command_settings
+from app.service_cli import CommandError, _session, command_settings, database_sessions
 from flywheel.labelstudio.annotations import import_annotations
 from flywheel.labelstudio.config import labelling_config
 from flywheel.labelstudio.tasks import PhotoLinks, export_tasks
+from flywheel.review.store_checks import StoreChecker
+from flywheel.store.database import transaction
 from flywheel.store.photos import PhotoStore, _write_atomically
+from scanhd.encoders import build_encoder
 from scanhd.profile import load_profile
 
 DEFAULT_EXPORT_LIMIT = 1000
@@ -68,16 +70,22 @@ def _import(arguments: argparse.Namespace) -> None:
         raise CommandError(f"{arguments.annotations}: cannot be read ({exc})") from exc
     settings = command_settings()
     profile = load_profile()
-    with _session() as session:
-        summary = import_annotations(
-            session,
-            text,
-            profile=profile,
-            check_sample=build_sample_checker(profile),
-            round_limit=settings.review_round_limit,
-            lease=settings.review_lease(),
-            reviewer=arguments.reviewer,
-        )
+    encoder = build_encoder(
+        settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
+    )
+    with database_sessions() as sessions:
+        checker = StoreChecker(sessions, encoder, profile, PhotoStore(settings.data_dir / "photos"))
+        checker.refresh(wait=True)  # revisions are checked against the canonical samples
+        with transaction(sessions) as session:
+            summary = import_annotations(
+                session,
+                text,
+                profile=profile,
+                check_sample=checker.check_sample,
+                round_limit=settings.review_round_limit,
+                lease=settings.review_lease(),
+                reviewer=arguments.reviewer,
+            )
     counts = ", ".join(f"{summary.decisions[name]} {name}" for name in sorted(summary.decisions))
     print(
         f"imported {summary.decisions.total()} verdicts from {arguments.annotations}"

@@ -10,7 +10,6 @@ from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
 from threadpoolctl import threadpool_limits
 
-from app.checking import build_sample_checker
 from app.errors import install_error_handlers
 from app.flywheel_runtime import FlywheelRuntime
 from app.limits import BodyLimitMiddleware
@@ -21,6 +20,7 @@ from app.routers import feedback, models, ops, recommend, recommendations, revie
 from app.routers.review_page import router as review_page_router
 from app.settings import Settings, get_settings
 from app.state import ServiceState
+from flywheel.review.store_checks import StoreChecker
 from flywheel.store.database import ensure_at_head, make_engine, session_factory
 from flywheel.store.photos import PhotoStore
 from scanhd.encoders import build_encoder
@@ -57,9 +57,9 @@ def build_state(settings: Settings) -> ServiceState:
         max_image_pixels=settings.max_image_pixels,
         text_cache_size=settings.text_cache_size,
     )
-    flywheel = FlywheelRuntime(
-        sessions, encoder, profile, photos, registry, settings, build_sample_checker(profile)
-    )
+    checker = StoreChecker(sessions, encoder, profile, photos)
+    checker.refresh()
+    flywheel = FlywheelRuntime(sessions, encoder, profile, photos, registry, settings, checker)
     return ServiceState(
         settings, engine, sessions, profile, encoder, photos, registry, recommending, flywheel
     )

@@ -24,11 +24,11 @@ from sqlalchemy.orm import Session, sessionmaker
 from flywheel.errors import ConflictError, ModelUnavailableError
 from flywheel.store import leases, versions
 from flywheel.store.database import transaction
+from flywheel.store.embeddings import image_embeddings, text_embeddings
 from flywheel.store.models import Contribution, RetrainJob, Sample, utc_now
 from flywheel.store.photos import PhotoStore
 from scanhd import artifact
 from scanhd.encoders.base import Encoder, FloatArray
-from scanhd.images import decode_image
 from scanhd.metrics import parameter_metrics
 from scanhd.profile import SensorProfile
 from scanhd.recommender import ScanHDRecommender
@@ -255,32 +255,12 @@ class Retrainer:
                 for row in session.scalars(select(Sample).where(*conditions).order_by(Sample.id))
                 if exclude is None or row.id not in exclude
             ]
-            images = self._image_embeddings(session, rows)
-        texts = (
-            self._encoder.encode_texts([row.instruction for row in rows])
-            if rows
-            else np.zeros((0, self._encoder.text_dim), dtype=np.float32)
-        )
+            images = image_embeddings(session, rows, self._encoder, self._photos)
+        texts = text_embeddings(self._encoder, [row.instruction for row in rows])
         targets = np.asarray(
             [list(self._profile.encode(row.parameters).values()) for row in rows], dtype=np.int64
         ).reshape(len(rows), len(self._profile.parameters))
         return Batch([row.id for row in rows], images, texts, targets)
-
-    def _image_embeddings(self, session: Session, rows: list[Sample]) -> FloatArray:
-        """Stored photo embeddings, computed (and kept) for samples that have none yet."""
-        missing = [row for row in rows if row.image_embedding is None]
-        for row in missing:
-            data, _ = self._photos.read(session, row.photo_sha256)
-            embedding = self._encoder.encode_images([decode_image(data)])[0]
-            row.image_embedding = embedding.astype(np.float32).tobytes()
-        if missing:
-            session.commit()
-        dim = self._encoder.image_dim
-        if not rows:
-            return np.zeros((0, dim), dtype=np.float32)
-        return np.stack(
-            [np.frombuffer(row.image_embedding or b"", dtype=np.float32) for row in rows]
-        )
 
     def _score(self, recommender: ScanHDRecommender, holdout: Batch) -> float:
         if not len(holdout):

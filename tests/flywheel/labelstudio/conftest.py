@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import tempfile
 from collections import Counter
 from dataclasses import dataclass
 from datetime import timedelta
@@ -13,15 +14,16 @@ import pytest
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.checking import build_sample_checker
 from flywheel.intake import intake_recommendation
 from flywheel.labelstudio.annotations import ImportSummary, import_annotations
 from flywheel.labelstudio.tasks import PhotoLinks, export_tasks
 from flywheel.review.routing import route_checked
+from flywheel.review.store_checks import StoreChecker
 from flywheel.store import samples
 from flywheel.store.database import transaction
 from flywheel.store.models import ReviewItem, Sample, Verdict
 from flywheel.store.photos import PhotoStore
+from scanhd.encoders import build_encoder
 from scanhd.images import decode_image
 from scanhd.profile import SensorProfile
 from tests.flywheel.store.conftest import add_recommendation
@@ -135,7 +137,9 @@ def run_import(
             session,
             data,
             profile=profile,
-            check_sample=build_sample_checker(profile),
+            check_sample=StoreChecker(
+                sessions, build_encoder("lite"), profile, PhotoStore(tempfile.mkdtemp())
+            ).check_sample,
             round_limit=3,
             lease=timedelta(minutes=5),
             reviewer=reviewer,

@@ -1,0 +1,39 @@
+"""Embeddings of stored samples: photos (kept on the sample once computed) and instructions."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from sqlalchemy.orm import Session
+
+from flywheel.store.models import Sample
+from flywheel.store.photos import PhotoStore
+from scanhd.encoders.base import Encoder, FloatArray
+from scanhd.images import decode_image
+
+
+def image_embeddings(
+    session: Session, rows: Sequence[Sample], encoder: Encoder, photos: PhotoStore
+) -> FloatArray:
+    """Stored photo embeddings ``(n, d_o)``; computed (and kept) for samples that have none."""
+    for row in rows:
+        if row.image_embedding is None:
+            data, _ = photos.read(session, row.photo_sha256)
+            embedding = encoder.encode_images([decode_image(data)])[0]
+            row.image_embedding = embedding.astype(np.float32).tobytes()
+    if any(row in session.dirty for row in rows):
+        session.commit()
+    if not rows:
+        return np.zeros((0, encoder.image_dim), dtype=np.float32)
+    return np.stack([np.frombuffer(row.image_embedding or b"", dtype=np.float32) for row in rows])
+
+
+def text_embeddings(encoder: Encoder, instructions: Sequence[str]) -> FloatArray:
+    """Instruction embeddings ``(n, d_t)``, each distinct instruction encoded once."""
+    distinct = sorted(set(instructions))
+    if not distinct:
+        return np.zeros((0, encoder.text_dim), dtype=np.float32)
+    encoded = encoder.encode_texts(distinct)
+    row = {text: index for index, text in enumerate(distinct)}
+    return encoded[[row[text] for text in instructions]]
