@@ -14,8 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from scanhd.errors import NotFittedError
-from scanhd.hd.encoding import DEFAULT_BINDING, Binding, BindingEncoder
-from scanhd.hd.memory import AssociativeMemory
+from scanhd.hd.encoding import DEFAULT_BINDING, DEFAULT_UNIMODAL_SHARE, Binding, BindingEncoder
+from scanhd.hd.memory import DEFAULT_MARGIN, AssociativeMemory
 from scanhd.hd.ops import FloatArray
 from scanhd.profile import Level, SensorProfile
 
@@ -60,6 +60,7 @@ class ScanHDRecommender:
         profile: the sensor profile whose parameters are predicted.
         dim: hypervector dimensionality ``D``.
         binding: how photo and instruction are combined (see :mod:`scanhd.hd.encoding`).
+        unimodal_share: share of the dimensions that carry photo and instruction unbound.
         learning_rate, epochs, batch_size, margin: training hyperparameters of every memory
             (see :class:`~scanhd.hd.memory.AssociativeMemory`).
         seed: seed of the projections and of the refinement order.
@@ -71,16 +72,18 @@ class ScanHDRecommender:
         profile: SensorProfile,
         dim: int = 10_000,
         binding: Binding = DEFAULT_BINDING,
+        unimodal_share: float = DEFAULT_UNIMODAL_SHARE,
         learning_rate: float = 0.05,
         epochs: int = 20,
         batch_size: int = 16,
-        margin: float = 0.1,
+        margin: float = DEFAULT_MARGIN,
         seed: int = 0,
         modalities: Literal["both", "image", "text"] = "both",
     ) -> None:
         self.profile = profile
         self.dim = dim
         self.binding = binding
+        self.unimodal_share = unimodal_share
         self.learning_rate = learning_rate
         self.epochs = epochs
         self.batch_size = batch_size
@@ -93,6 +96,7 @@ class ScanHDRecommender:
         return {
             "dim": self.dim,
             "binding": self.binding,
+            "unimodal_share": self.unimodal_share,
             "learning_rate": self.learning_rate,
             "epochs": self.epochs,
             "batch_size": self.batch_size,
@@ -127,7 +131,7 @@ class ScanHDRecommender:
         return weights
 
     def _initialise(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> None:
-        self.encoder_ = BindingEncoder(self.dim, self.binding, self.seed, self.modalities)
+        self.encoder_ = self._encoder()
         self.encoder_.fit(image_embeddings, text_embeddings)
         self.memories_ = [
             self._memory(k, len(spec.levels)) for k, spec in enumerate(self.profile.parameters)
@@ -243,7 +247,7 @@ class ScanHDRecommender:
 
     def load_state(self, arrays: dict[str, np.ndarray]) -> ScanHDRecommender:
         """Restore the arrays returned by :meth:`state`."""
-        self.encoder_ = BindingEncoder(self.dim, self.binding, self.seed, self.modalities)
+        self.encoder_ = self._encoder()
         self.encoder_.load_state(
             {
                 key.removeprefix("encoder."): v
@@ -263,6 +267,11 @@ class ScanHDRecommender:
         self.review_thresholds_ = arrays["review_thresholds"].astype(np.float32)
         self._stack()
         return self
+
+    def _encoder(self) -> BindingEncoder:
+        return BindingEncoder(
+            self.dim, self.binding, self.seed, self.modalities, self.unimodal_share
+        )
 
     def _memory(self, index: int, n_classes: int) -> AssociativeMemory:
         return AssociativeMemory(

@@ -14,7 +14,8 @@ from scanhd.dataset import MANIFEST, Dataset
 from scanhd.encoders.base import Encoder, FloatArray
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.errors import DatasetError, ImageError
-from scanhd.hd.encoding import DEFAULT_BINDING, Binding
+from scanhd.hd.encoding import DEFAULT_BINDING, DEFAULT_UNIMODAL_SHARE, Binding
+from scanhd.hd.memory import DEFAULT_MARGIN
 from scanhd.metrics import parameter_metrics
 from scanhd.profile import SensorProfile
 from scanhd.recommender import DEFAULT_REVIEW_PRECISION, ScanHDRecommender
@@ -27,10 +28,11 @@ class TrainingConfig:
 
     dim: int = 10_000
     binding: Binding = DEFAULT_BINDING
+    unimodal_share: float = DEFAULT_UNIMODAL_SHARE
     learning_rate: float = 0.05
     epochs: int = 20
     batch_size: int = 16
-    margin: float = 0.1
+    margin: float = DEFAULT_MARGIN
     seed: int = 0
     validation_share: float = 0.1
     review_precision: float = DEFAULT_REVIEW_PRECISION
@@ -44,6 +46,7 @@ class TrainingConfig:
             modalities=modalities,
             dim=self.dim,
             binding=self.binding,
+            unimodal_share=self.unimodal_share,
             learning_rate=self.learning_rate,
             epochs=self.epochs,
             batch_size=self.batch_size,

@@ -11,6 +11,13 @@ projected by a seeded bipolar matrix. The binding ``B(e_o, e_t)`` comes in three
   its similarity kernel is the product of the per-modality kernels.
 - ``both``: half of the dimensions carry the bundle and the other half the Hadamard binding, so
   the similarity is the mean of both kernels and the vector stays bipolar.
+
+Before the binding, a share ``unimodal_share`` of the dimensions carries each modality's own
+hypervector, unbound: ``sgn(E_t e_t)`` on the first half of that share, ``sgn(E_o e_o)`` on the
+second, the binding on the rest. The similarity then adds each modality's kernel to the
+binding's, so a memory can lean on the instruction alone where a parameter depends on it alone
+(the sampling frequency follows the requested detail, whatever the photo shows) instead of
+reading it through a photo that changes with every view.
 """
 
 from __future__ import annotations
@@ -18,9 +25,12 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
 from scanhd.errors import NotFittedError
 from scanhd.hd.ops import FloatArray, bind, random_bipolar, sign
+
+IntArray = NDArray[np.int64]
 
 Binding = Literal["bundle", "hadamard", "both"]
 BINDINGS: tuple[Binding, ...] = ("bundle", "hadamard", "both")
@@ -28,6 +38,11 @@ DEFAULT_BINDING: Binding = "both"
 """Chosen on validation keys carved from the training side of the default world: ``both``
 matched ``bundle`` on average Exact and beat it on all-five Exact; ``hadamard`` alone trailed
 far behind (the evaluation report's binding table)."""
+DEFAULT_UNIMODAL_SHARE = 0.5
+"""Chosen on validation keys carved from the training side of the default world: a quarter of
+the dimensions for the instruction alone and a quarter for the photo alone lifted average Exact
+by about 1.3 points over binding every dimension, mostly on the sampling frequency and the
+measurement range, which the instruction decides (the evaluation report's choices table)."""
 
 
 class BindingEncoder:
@@ -39,6 +54,8 @@ class BindingEncoder:
         seed: seed of the projection matrices; saved with the model.
         modalities: ``"both"``, ``"image"`` or ``"text"``; a single modality zeroes the other
             (used by the modality ablation).
+        unimodal_share: share of the dimensions that carry the instruction and the photo
+            unbound, half each; the binding fills the rest.
     """
 
     def __init__(
@@ -47,11 +64,13 @@ class BindingEncoder:
         binding: Binding = DEFAULT_BINDING,
         seed: int = 0,
         modalities: Literal["both", "image", "text"] = "both",
+        unimodal_share: float = DEFAULT_UNIMODAL_SHARE,
     ) -> None:
         self.dim = dim
         self.binding = binding
         self.seed = seed
         self.modalities = modalities
+        self.unimodal_share = unimodal_share
 
     def fit(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> BindingEncoder:
         """Learn per-feature standardisation and draw the projections.
@@ -62,11 +81,14 @@ class BindingEncoder:
             raise ValueError(f"binding must be one of {BINDINGS}, not {self.binding!r}")
         if self.modalities not in ("both", "image", "text"):
             raise ValueError(f"modalities must be both, image or text, not {self.modalities!r}")
+        if not 0 <= self.unimodal_share < 1:
+            raise ValueError(f"unimodal_share must lie in [0, 1), not {self.unimodal_share!r}")
         rng = np.random.default_rng(self.seed)
         self.image_mean_, self.image_scale_ = _standardisation(image_embeddings)
         self.text_mean_, self.text_scale_ = _standardisation(text_embeddings)
         self.image_projection_ = random_bipolar(self.dim, image_embeddings.shape[1], rng)
         self.text_projection_ = random_bipolar(self.dim, text_embeddings.shape[1], rng)
+        self.layout_ = self._layout()
         self._prepare()
         return self
 
@@ -105,15 +127,19 @@ class BindingEncoder:
 
     def combine(self, image_part: FloatArray, text_part: FloatArray) -> FloatArray:
         """Bind two ``(n, D)`` projections into ``(n, D)`` bipolar hypervectors."""
-        if self.binding == "bundle" or self.modalities != "both":
-            # With one modality zeroed, every binding reduces to that modality's hypervector.
+        self._check_fitted()
+        if self.modalities != "both":
+            # With one modality zeroed, every segment reduces to that modality's hypervector.
             return sign(image_part + text_part)
-        bound = bind(sign(image_part), sign(text_part))
-        if self.binding == "hadamard":
-            return bound
-        half = self.dim // 2
+        text_end, image_end, bundle_end = (int(end) for end in self.layout_)
         return np.concatenate(
-            [sign(image_part[:, :half] + text_part[:, :half]), bound[:, half:]], 1
+            [
+                sign(text_part[:, :text_end]),
+                sign(image_part[:, text_end:image_end]),
+                sign(image_part[:, image_end:bundle_end] + text_part[:, image_end:bundle_end]),
+                bind(sign(image_part[:, bundle_end:]), sign(text_part[:, bundle_end:])),
+            ],
+            1,
         )
 
     def state(self) -> dict[str, np.ndarray]:
@@ -126,6 +152,7 @@ class BindingEncoder:
             "text_scale": self.text_scale_,
             "image_projection": self.image_projection_,
             "text_projection": self.text_projection_,
+            "layout": self.layout_,
         }
 
     def load_state(self, arrays: dict[str, np.ndarray]) -> BindingEncoder:
@@ -136,8 +163,29 @@ class BindingEncoder:
         self.text_scale_ = arrays["text_scale"].astype(np.float32)
         self.image_projection_ = arrays["image_projection"].astype(np.int8)
         self.text_projection_ = arrays["text_projection"].astype(np.int8)
+        # A model saved before the unimodal segments existed has no layout and is refused here
+        # rather than decoded with dimensions that mean something else.
+        self.layout_ = arrays["layout"].astype(np.int64)
+        if not np.array_equal(self.layout_, self._layout()):
+            raise ValueError(
+                f"layout {self.layout_.tolist()} does not match dim {self.dim}, binding "
+                f"{self.binding} and unimodal_share {self.unimodal_share}"
+            )
         self._prepare()
         return self
+
+    def _layout(self) -> IntArray:
+        """Where the segments end: ``[text_end, image_end, bundle_end]`` ``(3,)``.
+
+        Dimensions ``[0, text_end)`` carry the instruction alone, ``[text_end, image_end)`` the
+        photo alone, ``[image_end, bundle_end)`` the bundle and ``[bundle_end, D)`` the Hadamard
+        binding; ``both`` splits the binding's dimensions in half.
+        """
+        unimodal = round(self.unimodal_share * self.dim)
+        text_end = unimodal // 2
+        bound = self.dim - unimodal
+        bundle = {"bundle": bound, "hadamard": 0, "both": bound // 2}[self.binding]
+        return np.array([text_end, unimodal, unimodal + bundle], dtype=np.int64)
 
     def _prepare(self) -> None:
         # Kept transposed in float32 so that projection is one BLAS call.

@@ -4,12 +4,13 @@ One memory per scanner parameter. Training has two stages (paper section 4.4):
 
 - adaptive single pass: ``C_y += lr * (1 - cos(h, C_y)) * h`` for every sample, so a sample
   that the class already represents well adds little and common patterns do not saturate it;
-- error-driven refinement epochs: a sample whose true class does not lead its strongest rival
-  by at least ``margin`` reinforces the true class and is subtracted from the rival, each
-  weighted by ``1 - cos``. With ``margin = 0`` this is the paper's rule (update on
-  misclassification only); a small positive margin keeps sharpening boundaries that the
-  training data already satisfies, which measurably helps on unseen keys (see the evaluation
-  report).
+- error-driven refinement epochs: a sample whose true class does not lead every rival by at
+  least ``margin`` reinforces the true class and is subtracted from each rival within the
+  margin, each weighted by ``1 - cos``. With ``margin = 0`` a sample is updated exactly when the
+  paper's rule updates it (on misclassification), and with two rivals at most it differs from
+  the paper only when both outscore the truth; a small positive margin keeps sharpening
+  boundaries that the training data already satisfies, which measurably helps on unseen keys
+  (see the evaluation report).
 
 Inference is the cosine-similarity argmax over the class hypervectors.
 """
@@ -24,6 +25,11 @@ from scanhd.hd.ops import FloatArray, cosine_similarity
 
 IntArray = NDArray[np.int64]
 
+DEFAULT_MARGIN = 0.15
+"""Chosen on validation keys carved from the training side of the default world (six seeds):
+margin 0 averaged 64.0% Exact, 0.05 65.7%, 0.1 68.5%, 0.15 69.2% (and the best all-five
+Exact), 0.2 67.9%, 0.3 67.0%."""
+
 
 class AssociativeMemory:
     """Class hypervectors ``prototypes_`` ``(n_classes, D)`` over classes ``0..n_classes-1``.
@@ -34,7 +40,8 @@ class AssociativeMemory:
         epochs: refinement epochs that :meth:`fit` runs after the single pass.
         batch_size: samples whose similarities are computed against the same prototypes before
             their updates are applied; 1 is the strictly sequential rule, larger is faster.
-        margin: how far the true class must lead for a refinement step to leave a sample alone.
+        margin: how far the true class must lead every rival for a refinement step to leave a
+            sample alone.
         seed: seed of the sample order in refinement epochs.
     """
 
@@ -44,7 +51,7 @@ class AssociativeMemory:
         learning_rate: float = 0.05,
         epochs: int = 20,
         batch_size: int = 16,
-        margin: float = 0.1,
+        margin: float = DEFAULT_MARGIN,
         seed: int = 0,
     ) -> None:
         self.n_classes = n_classes
@@ -83,7 +90,8 @@ class AssociativeMemory:
     def refine(self, hypervectors: FloatArray, labels: IntArray, epochs: int) -> int:
         """Refinement epochs; returns the margin violations of the last epoch.
 
-        Stops early once an epoch has no sample whose true class leads by less than ``margin``.
+        Stops early once an epoch has no sample whose true class leads some rival by less than
+        ``margin``.
         """
         self._check_fitted()
         labels = self._check_labels(labels, hypervectors)
@@ -98,19 +106,21 @@ class AssociativeMemory:
                 similarity = cosine_similarity(block, self.prototypes_)
                 rows_all = np.arange(len(block_labels))
                 own = similarity[rows_all, block_labels]
-                rivals = similarity.copy()
-                rivals[rows_all, block_labels] = -np.inf
-                rival = rivals.argmax(axis=1)
-                violated = own - rivals[rows_all, rival] < self.margin
+                # Every rival within the margin is pushed away, not only the strongest: a
+                # view that two levels both crowd would otherwise need two epochs to clear.
+                close = own[:, None] - similarity < self.margin
+                close[rows_all, block_labels] = False
+                violated = close.any(axis=1)
                 if not violated.any():
                     continue
                 errors += int(violated.sum())
                 rows = np.flatnonzero(violated)
-                truth, guess = block_labels[rows], rival[rows]
+                truth = block_labels[rows]
                 reinforce = self.learning_rate * (1.0 - similarity[rows, truth])
-                penalise = self.learning_rate * (1.0 - similarity[rows, guess])
                 self._accumulate(truth, reinforce, block[rows])
-                self._accumulate(guess, -penalise, block[rows])
+                pushed_rows, rivals = np.nonzero(close)
+                penalise = self.learning_rate * (1.0 - similarity[pushed_rows, rivals])
+                self._accumulate(rivals, -penalise, block[pushed_rows])
             if errors == 0:
                 break
         return errors

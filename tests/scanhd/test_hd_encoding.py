@@ -55,3 +55,30 @@ def test_state_round_trip_and_unfitted_refusal(train_set: Embeddings) -> None:
         restored.transform(train_set.images[:20], train_set.texts[:20]),
         encoder.transform(train_set.images[:20], train_set.texts[:20]),
     )
+
+
+def test_unimodal_dimensions_carry_one_modality_each(train_set: Embeddings) -> None:
+    images, texts = train_set.images[:50], train_set.texts[:50]
+    encoder = BindingEncoder(dim=1000, binding="both", unimodal_share=0.5).fit(images, texts)
+    assert encoder.layout_.tolist() == [250, 500, 750]
+    hypervectors = encoder.transform(images, texts)
+    other_texts = encoder.transform(images, texts[::-1])
+    other_images = encoder.transform(images[::-1], texts)
+    # The first quarter follows the instruction alone, the second the photo alone; the bound
+    # half changes with either.
+    assert np.array_equal(other_images[:, :250], hypervectors[:, :250])
+    assert not np.array_equal(other_texts[:, :250], hypervectors[:, :250])
+    assert np.array_equal(other_texts[:, 250:500], hypervectors[:, 250:500])
+    assert not np.array_equal(other_images[:, 250:500], hypervectors[:, 250:500])
+    for changed in (other_texts, other_images):
+        assert not np.array_equal(changed[:, 500:750], hypervectors[:, 500:750])
+        assert not np.array_equal(changed[:, 750:], hypervectors[:, 750:])
+
+
+def test_a_model_without_or_with_another_layout_is_refused(train_set: Embeddings) -> None:
+    encoder = BindingEncoder(dim=1024, unimodal_share=0.5).fit(train_set.images, train_set.texts)
+    state = encoder.state()
+    with pytest.raises(KeyError):
+        BindingEncoder(dim=1024).load_state({k: v for k, v in state.items() if k != "layout"})
+    with pytest.raises(ValueError, match="layout"):
+        BindingEncoder(dim=1024, unimodal_share=0.0).load_state(state)

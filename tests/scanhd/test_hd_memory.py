@@ -95,3 +95,17 @@ def test_margin_refinement_widens_the_lead_of_the_true_class() -> None:
     wide = AssociativeMemory(3, epochs=30, margin=0.02).fit(hypervectors, labels)
     assert smallest_lead(plain) >= 0.0  # separable: the paper's rule stops at zero errors
     assert smallest_lead(wide) > smallest_lead(plain) + 0.01
+
+
+def test_refinement_pushes_away_every_rival_within_the_margin() -> None:
+    # A sample of class 0 that classes 1 and 2 both crowd: one step must lower both rivals.
+    rng = np.random.default_rng(7)
+    sample = np.where(rng.random((1, 256)) < 0.5, -1.0, 1.0).astype(np.float32)
+    variants = sample * np.where(rng.random((3, 256)) < 0.2, -1.0, 1.0).astype(np.float32)
+    memory = AssociativeMemory(3, epochs=0, margin=0.5, batch_size=1)
+    memory.fit(variants, np.array([0, 1, 2]))
+    before = memory.scores(sample)[0]
+    memory.refine(sample, np.array([0]), epochs=1)
+    after = memory.scores(sample)[0]
+    assert after[0] > before[0]
+    assert after[1] < before[1] and after[2] < before[2]

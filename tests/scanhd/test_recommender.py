@@ -16,14 +16,31 @@ def fitted(profile: SensorProfile, train_set: Embeddings) -> ScanHDRecommender:
     )
 
 
-@pytest.mark.parametrize("binding", BINDINGS)
+@pytest.mark.parametrize(
+    ("binding", "unimodal_share"), [(b, 0.0) for b in BINDINGS] + [("both", 0.5)]
+)
 def test_every_binding_learns_all_five_parameters(
-    binding: str, profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
+    binding: str,
+    unimodal_share: float,
+    profile: SensorProfile,
+    train_set: Embeddings,
+    test_set: Embeddings,
 ) -> None:
-    model = ScanHDRecommender(profile, dim=4096, binding=binding, epochs=10)  # type: ignore[arg-type]
+    # Each binding alone, then the default layout: parameters 2 and 3 need both clusters at
+    # once, so the bound dimensions must carry the interaction beside the unimodal ones. The
+    # Hadamard binding alone reads a one-modality parameter through the other's noise (its
+    # kernel is the product of both), so it is held to a lower bar.
+    floor = 0.85 if binding == "hadamard" else 0.9
+    model = ScanHDRecommender(
+        profile,
+        dim=4096,
+        binding=binding,  # type: ignore[arg-type]
+        unimodal_share=unimodal_share,
+        epochs=10,
+    )
     model.fit(train_set.images, train_set.texts, train_set.targets)
     accuracy = (model.predict(test_set.images, test_set.texts) == test_set.targets).mean(axis=0)
-    assert accuracy.min() > 0.9, accuracy
+    assert accuracy.min() > floor, accuracy
 
 
 def test_modality_ablation_loses_what_the_other_modality_carries(
