@@ -8,8 +8,9 @@ Splits (all keep the views of a key on one side):
 
 Over every seed it measures each method's metrics, training time and inference time per query;
 on the row split also the data-efficiency curve (a share of the training keys) and ScanHD's
-per-object accuracy; and it compares the binding forms on a validation split carved out of the
-training keys, so that choosing among them never looks at a test side.
+per-object accuracy; and it compares the binding forms, and each other measured default against
+its runner-up (:data:`CHOICES`), on a validation split carved out of the training keys, so that
+choosing among them never looks at a test side.
 """
 
 from __future__ import annotations
@@ -36,6 +37,12 @@ from scanhd.training import TrainingConfig
 
 SPLITS = ("row", "position", "rotation", "lighting")
 CURVE_METHODS = ("scanhd", "early_fusion", "late_fusion", "text_lr", "obs_only", "rule_lookup")
+CHOICES: dict[str, dict[str, float]] = {
+    "margin 0.1": {"margin": 0.1},
+    "no unimodal dimensions": {"unimodal_share": 0.0},
+}
+"""Alternatives to defaults of :class:`~scanhd.training.TrainingConfig`, each changing one of
+them; the report sets them beside the default on the same validation keys."""
 
 
 @dataclass(frozen=True)
@@ -103,6 +110,7 @@ def evaluate(
     splits: dict[str, dict[str, list[Run]]] = defaultdict(lambda: defaultdict(list))
     curve: dict[str, dict[str, list[Run]]] = defaultdict(lambda: defaultdict(list))
     bindings: dict[str, list[Run]] = defaultdict(list)
+    choices: dict[str, list[Run]] = defaultdict(list)
     objects, keys = dataset.column("object"), dataset.column("key")
     per_object: dict[str, list[IntArray]] = defaultdict(list)
     sides = {
@@ -116,12 +124,15 @@ def evaluate(
         training = config.training
         if kind == "curve":
             train = subsample_keys(keys, train, float(detail), seed)
-        elif kind == "binding":
+        elif kind in ("binding", "choice"):
             inner_train, inner_validation = key_split(
                 [keys[i] for i in train], config.validation_share, seed
             )
             train, test = train[inner_train], train[inner_validation]
-            training = replace(training, binding=detail)  # type: ignore[arg-type]
+            if kind == "binding":
+                training = replace(training, binding=detail)  # type: ignore[arg-type]
+            else:
+                training = replace(training, **CHOICES[detail])  # type: ignore[arg-type]
         if kind == "curve" and float(detail) == 1.0:
             # The whole training side is the row split itself, fitted just before for this seed.
             run = splits["row"][method][-1]
@@ -134,14 +145,18 @@ def evaluate(
                     per_object[objects[row]].append(prediction == dataset.targets[row])
         elif kind == "curve":
             curve[method][detail].append(run)
-        else:
+        elif kind == "binding":
             bindings[detail].append(run)
+        else:
+            choices[detail].append(run)
         bar.update()
     bar.close()
     return {
         "splits": splits,
         "curve": curve,
         "bindings": bindings,
+        # The default binding's runs are the default configuration on the same validation keys.
+        "choices": {"default": bindings[config.training.binding], **choices},
         "per_object": {
             name: 100.0 * np.mean(np.stack(rows), axis=0) for name, rows in per_object.items()
         },
@@ -163,6 +178,8 @@ def _plan(config: EvaluationConfig) -> Iterator[tuple[str, str, int, str, str]]:
                     yield "curve", "row", seed, method, f"{fraction:g}"
         for binding in BINDINGS:
             yield "binding", "row", seed, "scanhd", binding
+        for choice in CHOICES:
+            yield "choice", "row", seed, "scanhd", choice
 
 
 def _run(

@@ -44,6 +44,7 @@ def build_report(
             for method, by_fraction in raw["curve"].items()
         },
         "bindings": {binding: summarise(runs) for binding, runs in raw["bindings"].items()},
+        "choices": {choice: summarise(runs) for choice, runs in raw["choices"].items()},
         "per_object": {
             name: dict(zip(profile.names, map(float, values), strict=True))
             for name, values in sorted(raw["per_object"].items())
@@ -95,6 +96,18 @@ def markdown(report: dict[str, Any], profile: SensorProfile, plots: Sequence[str
         "## Binding forms (validation keys carved from the training side)",
         "",
         *_binding_table(report["bindings"], report.get("default_binding")),
+        "",
+        "## Training choices (the same validation keys)",
+        "",
+        "What moved ScanHD from its first defaults: each row below changes one default back to "
+        "its runner-up on the validation keys. The unimodal dimensions (a quarter of D for the "
+        "instruction alone, a quarter for the photo alone) let a memory follow the instruction "
+        "where the photo does not matter (sampling frequency, measurement range); the wider "
+        "refinement margin (0.15) keeps sharpening boundaries that the training keys already "
+        "satisfy. The refinement also pushes away every rival within the margin, not only the "
+        "strongest.",
+        "",
+        *_choice_table(report["choices"]),
         "",
         "## Data efficiency (row-random split, average Exact)",
         "",
@@ -177,6 +190,16 @@ def _binding_table(bindings: dict[str, Any], default: str | None) -> list[str]:
         mark = " (default)" if binding == default else ""
         lines.append(
             f"| {binding}{mark} | {_pm(summary['average']['exact'])} | "
+            f"{_pm(summary['all_five']['exact'])} |"
+        )
+    return lines
+
+
+def _choice_table(choices: dict[str, Any]) -> list[str]:
+    lines = ["| configuration | average Exact | all-five Exact |", "|---|---|---|"]
+    for choice, summary in choices.items():
+        lines.append(
+            f"| {choice} | {_pm(summary['average']['exact'])} | "
             f"{_pm(summary['all_five']['exact'])} |"
         )
     return lines

@@ -1,4 +1,5 @@
 import json
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -7,8 +8,16 @@ from PIL import Image
 
 from scanhd.dataset import read_dataset
 from scanhd.errors import DatasetError
-from scanhd.evaluation.protocol import Run, split_rows, summarise
+from scanhd.evaluation.protocol import (
+    CHOICES,
+    EvaluationConfig,
+    Run,
+    _plan,
+    split_rows,
+    summarise,
+)
 from scanhd.profile import SensorProfile
+from scanhd.training import TrainingConfig
 
 
 def _world(root: Path, lightings: tuple[str, ...], keys: int = 6) -> Path:
@@ -93,3 +102,14 @@ def test_summarise_gives_mean_and_std_over_seeds(profile: SensorProfile) -> None
     assert summary["measurement_range_x"]["win1"] is None
     assert "f1" not in summary["all_five"]
     assert summary["train_s"] == [2.0, 0.0]
+
+
+def test_every_choice_changes_one_default_and_is_fitted_each_seed() -> None:
+    defaults = asdict(TrainingConfig())
+    for changes in CHOICES.values():
+        assert len(changes) == 1
+        ((name, value),) = changes.items()
+        assert name in defaults and defaults[name] != value
+    plan = list(_plan(EvaluationConfig(seeds=2)))
+    fitted = [(seed, detail) for kind, _, seed, _, detail in plan if kind == "choice"]
+    assert fitted == [(seed, choice) for seed in range(2) for choice in CHOICES]
