@@ -12,9 +12,12 @@ from dataclasses import dataclass
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.settings import Settings
+from flywheel.importing import import_dataset, training_rows
 from flywheel.models import train_model
+from flywheel.review.store_checks import StoreChecker
 from flywheel.store import keys, versions
 from flywheel.store.database import make_engine, session_factory, transaction, upgrade
+from flywheel.store.photos import PhotoStore
 from flywheel.synth.world import default_world
 from scanhd.dataset import read_dataset
 from scanhd.encoders import build_encoder
@@ -56,19 +59,46 @@ def prepare(settings: Settings, *, progress: bool = True) -> Prepared:
 
 
 def _train_default(settings: Settings, sessions: sessionmaker[Session], progress: bool) -> str:
-    print("no active model: training the default model from the default world", file=sys.stderr)
+    """Train on the default world's training keys, activate, and import the world into the store.
+
+    The held-out keys (the share the store keeps to score retrained candidates) are left out of
+    training, so the promotion test of later retrains measures unseen keys.
+    """
+    print(
+        f"no active model: training the default model on the {settings.first_start_world} world",
+        file=sys.stderr,
+    )
     profile = load_profile()
-    dataset = read_dataset(default_world(settings.data_dir), profile)
+    dataset = read_dataset(default_world(settings.data_dir, settings.first_start_world), profile)
     encoder = build_encoder(
         settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
     )
     cache = EmbeddingCache(settings.data_dir / "embeddings", encoder)
-    model = train_model(dataset, profile, encoder, cache, TrainingConfig(), progress=progress)
+    training = dataset.subset(training_rows(dataset.column("key")))
+    model = train_model(training, profile, encoder, cache, TrainingConfig(), progress=progress)
     with transaction(sessions) as session:
         versions.add_version(session, model.to_bytes(), model.manifest, note=DEFAULT_MODEL_NOTE)
         versions.set_active(session, model.version, "first start")
     print(
         f"model {model.version} active (validation average Exact {model.validation_exact:.1f}%)",
+        file=sys.stderr,
+    )
+    photos = PhotoStore(settings.data_dir / "photos")
+    checker = StoreChecker(sessions, encoder, profile, photos)
+    summary = import_dataset(
+        sessions,
+        photos,
+        dataset,
+        cache.embed_images([sample.image for sample in dataset], progress=progress),
+        provenance="world",
+        actor="first start",
+        check=checker.check_batch,
+        learned_by=model.version,
+        progress=progress,
+    )
+    print(
+        f"default world in the store: {summary.canonical} canonical, {summary.needs_review} "
+        f"queued for review, {summary.holdout} held out",
         file=sys.stderr,
     )
     return model.version

@@ -1,4 +1,4 @@
-"""The flywheel's commands: ``retrain`` and ``export`` (the distilled dataset D*)."""
+"""The flywheel's commands: ``import``, ``retrain`` and ``export`` (the distilled dataset D*)."""
 
 from __future__ import annotations
 
@@ -13,12 +13,15 @@ from typing import Any
 from sqlalchemy import select
 
 from app.service_cli import CommandError, command_settings, database_sessions
+from flywheel.importing import import_dataset
 from flywheel.knowledge import OBJECTS_BY_ID
 from flywheel.retraining import Retrainer, RetrainPolicy
+from flywheel.review.store_checks import StoreChecker
 from flywheel.store.models import Photo, Sample
 from flywheel.store.photos import EXTENSIONS, PhotoStore
-from scanhd.dataset import MANIFEST, SLOT_FIELDS
+from scanhd.dataset import MANIFEST, SLOT_FIELDS, read_dataset
 from scanhd.encoders import build_encoder
+from scanhd.encoders.cache import EmbeddingCache
 from scanhd.profile import load_profile
 
 UNKNOWN = "unknown"
@@ -31,6 +34,15 @@ def add_flywheel_commands(commands: Any) -> None:
         "--full", action="store_true", help="a fresh fit on every canonical sample"
     )
     retrain.set_defaults(handler=_retrain)
+    importing = commands.add_parser(
+        "import", help="add a data directory to the store; failing samples go to review"
+    )
+    importing.add_argument("--data", required=True, type=Path, help="data directory")
+    importing.add_argument(
+        "--provenance", choices=("import", "world"), default="import", help="where it comes from"
+    )
+    importing.add_argument("--quiet", action="store_true", help="no progress bars")
+    importing.set_defaults(handler=_import)
     export = commands.add_parser("export", help="write the canonical samples as a data directory")
     export.add_argument("--out", required=True, type=Path, help="directory to create")
     export.set_defaults(handler=_export)
@@ -108,3 +120,31 @@ def _manifest_line(sample: Sample, image: str) -> dict[str, Any]:
         "lighting": attributes.get("lighting", UNKNOWN),
         "key": sample.key or f"sample-{sample.id}",
     }
+
+
+def _import(arguments: argparse.Namespace) -> None:
+    settings = command_settings()
+    profile = load_profile()
+    dataset = read_dataset(arguments.data, profile)
+    encoder = build_encoder(
+        settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
+    )
+    cache = EmbeddingCache(settings.data_dir / "embeddings", encoder)
+    images = cache.embed_images([sample.image for sample in dataset], progress=not arguments.quiet)
+    photos = PhotoStore(settings.data_dir / "photos")
+    with database_sessions() as sessions:
+        checker = StoreChecker(sessions, encoder, profile, photos)
+        summary = import_dataset(
+            sessions,
+            photos,
+            dataset,
+            images,
+            provenance=arguments.provenance,
+            actor="command line",
+            check=checker.check_batch,
+            progress=not arguments.quiet,
+        )
+    print(
+        f"imported {summary.samples} samples from {arguments.data}: {summary.canonical} "
+        f"canonical, {summary.needs_review} queued for review, {summary.holdout} held out"
+    )

@@ -24,6 +24,10 @@ class Settings(BaseSettings):
     """SQLAlchemy URL; empty means the SQLite file ``<data_dir>/scanhd.db``. For several replicas
     or cells use PostgreSQL, e.g. ``postgresql+psycopg://scanhd:...@db:5432/scanhd``."""
 
+    first_start_world: Literal["default", "small"] = "default"
+    """Which generated world the first start trains the default model on (``small``: 486
+    samples, for trying things out)."""
+
     encoder: Literal["lite", "clip"] = "lite"
     """Embedding model: ``lite`` (MiniLM + photometric descriptor) or ``clip`` (open_clip)."""
 

@@ -22,7 +22,7 @@ from flywheel.store.photos import PhotoStore
 from scanhd.dataset import Dataset
 from scanhd.encoders.base import FloatArray
 from scanhd.images import decode_image, image_format, read_image_bytes
-from scanhd.splits import key_split
+from scanhd.splits import IntArray, key_split
 
 CheckBatch = Callable[[Sequence[Sample], FloatArray], list[list[dict[str, Any]]]]
 """Consistency checks over stored samples and their image embeddings ``(n, d_o)``: each
@@ -37,6 +37,14 @@ class ImportSummary:
     canonical: int
     needs_review: int
     holdout: int
+
+
+def training_rows(
+    keys: Sequence[str], holdout_share: float = HOLDOUT_SHARE, seed: int = 0
+) -> IntArray:
+    """Rows whose key is not held out; every view of a key is on one side."""
+    train, _ = key_split(keys, holdout_share, seed)
+    return train
 
 
 def import_dataset(
@@ -58,8 +66,8 @@ def import_dataset(
     ``image_embeddings`` ``(n, d_o)`` are the dataset's photo embeddings in sample order.
     """
     keys = dataset.column("key")
-    _, holdout_rows = key_split(keys, holdout_share, seed)
-    holdout = {keys[i] for i in holdout_rows}
+    train = set(training_rows(keys, holdout_share, seed).tolist())
+    holdout = {key for row, key in enumerate(keys) if row not in train}
     stored: list[Sample] = []
     with transaction(sessions) as session:
         for index, item in enumerate(
