@@ -5,7 +5,9 @@ from __future__ import annotations
 import pytest
 from selenium.webdriver.common.by import By
 from selenium.webdriver.remote.webdriver import WebDriver
+from selenium.webdriver.support.expected_conditions import staleness_of
 from selenium.webdriver.support.select import Select
+from selenium.webdriver.support.ui import WebDriverWait
 
 from scanhd.profile import SensorProfile
 from tests.app.review_page.conftest import LiveServer, review_item_of
@@ -13,10 +15,17 @@ from tests.app.review_page.conftest import LiveServer, review_item_of
 pytestmark = pytest.mark.slow
 
 
+def follow(browser: WebDriver, by: str, selector: str) -> None:
+    """Click a link or submit button and wait until the next page has replaced this one."""
+    page = browser.find_element(By.TAG_NAME, "html")
+    browser.find_element(by, selector).click()
+    WebDriverWait(browser, 10).until(staleness_of(page))
+
+
 def sign_in(browser: WebDriver, live: LiveServer) -> None:
     browser.get(f"{live.url}/review/sign-in")
     browser.find_element(By.ID, "api-key").send_keys(live.keys["reviewer"])
-    browser.find_element(By.ID, "sign-in").click()
+    follow(browser, By.ID, "sign-in")
 
 
 def queued_ids(browser: WebDriver) -> list[str]:
@@ -44,18 +53,18 @@ def test_a_reviewer_claims_and_revises_an_item_and_it_leaves_the_queue(
     ]
     assert priorities == sorted(priorities, reverse=True)
 
-    browser.find_element(By.CSS_SELECTOR, f'tr[data-item-id="{item["id"]}"] a').click()
+    follow(browser, By.CSS_SELECTOR, f'tr[data-item-id="{item["id"]}"] a')
     assert browser.find_element(By.ID, "instruction").text == item["sample"]["instruction"]
     assert "the scan came out saturated" in browser.find_element(By.ID, "reasons").text
     photo = browser.find_element(By.CSS_SELECTOR, ".photo img")
     assert browser.execute_script("return arguments[0].naturalWidth", photo) == 640
 
-    browser.find_element(By.ID, "claim").click()
+    follow(browser, By.ID, "claim")
     assert browser.find_elements(By.ID, "release")
     Select(browser.find_element(By.ID, "revise-exposure_time")).select_by_value(str(exposure))
     Select(browser.find_element(By.ID, "revise-criterion")).select_by_value("parameters")
     browser.find_element(By.ID, "revise-note").send_keys("saturated: expose shorter")
-    browser.find_element(By.ID, "revise").click()
+    follow(browser, By.ID, "revise")
 
     assert browser.current_url == f"{live_server.url}/review?decided={item['id']}"
     assert "Recorded revise" in browser.find_element(By.ID, "notice").text
@@ -84,7 +93,7 @@ def test_a_page_without_the_cookie_redirects_to_sign_in(
 ) -> None:
     sign_in(browser, live_server)
     assert browser.find_element(By.ID, "waiting-count")
-    browser.find_element(By.ID, "sign-out").click()
+    follow(browser, By.ID, "sign-out")
     assert browser.current_url == f"{live_server.url}/review/sign-in"
 
     for path in ("/review", f"/review/items/{live_server.sample_ids[1]}"):
