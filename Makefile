@@ -40,4 +40,5 @@ evaluate: install
 
 bench: install
 	$(PY) -m benchmarks.core
+	$(PY) -m benchmarks.flywheel
 	$(PY) -m benchmarks.service

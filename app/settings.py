@@ -52,7 +52,7 @@ class Settings(BaseSettings):
     max_image_pixels: int = Field(40_000_000, ge=1)
     """Largest accepted photo in pixels (guards against decompression bombs)."""
 
-    model_poll_seconds: float = Field(2.0, gt=0, le=5)
+    model_poll_seconds: float = Field(0.5, gt=0, le=5)
     """How often each worker checks which model version is active."""
 
     text_cache_size: int = Field(4096, ge=0)

@@ -44,6 +44,7 @@ from typing import IO, Any
 import httpx
 
 from benchmarks.figures import at_least, at_most, percentiles_ms, row, section
+from benchmarks.flywheel import bench_correction
 from flywheel.models import train_model
 from flywheel.store import versions
 from flywheel.store.database import make_engine, session_factory, sqlite_url, transaction
@@ -206,7 +207,7 @@ def running_server(data_dir: Path) -> Iterator[Server]:
         server.prepared_s = time.perf_counter() - launched
         _wait_until_ready(server, launched + START_TIMEOUT_S)
         server.ready_s = time.perf_counter() - launched
-        server.cell_key = _create_cell_key(server)
+        server.cell_key = create_key(server, "cell")
         yield server
     finally:
         _stop(process)
@@ -249,9 +250,10 @@ def _wait_until_ready(server: Server, deadline: float) -> None:
     raise RuntimeError(f"the service was not ready in time, see {log_path}")
 
 
-def _create_cell_key(server: Server) -> str:
+def create_key(server: Server, role: str) -> str:
+    """A new key of ``role``, made with ``scanhd keys create`` on the server's database."""
     done = subprocess.run(
-        [scanhd_command(), "keys", "create", "--role", "cell", "--name", "bench"],
+        [scanhd_command(), "keys", "create", "--role", role, "--name", f"bench-{role}"],
         env=server.env(),
         capture_output=True,
         text=True,
@@ -642,6 +644,7 @@ def main() -> None:
             bench_stages(single)
             bench_soak(server, bodies, arguments.soak, time_limit_s=SOAK_LIMIT_S)
             bench_activation(server, bodies, source)
+            bench_correction(server, server.cell_key, create_key(server, "reviewer"))
 
 
 if __name__ == "__main__":
