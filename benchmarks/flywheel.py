@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from benchmarks.figures import at_most, row, section
 from flywheel.checks import check_dataset
@@ -40,7 +41,15 @@ def bench_check(data_dir: Path) -> None:
 
 
 def bench_updates(data_dir: Path) -> None:
-    """``partial_fit`` of one key's views beside a full fit on the rest, same embeddings."""
+    """``partial_fit`` of one key's views beside a full fit on the rest, same embeddings.
+
+    BLAS runs one thread, as in a service worker (which is where retraining runs).
+    """
+    with threadpool_limits(limits=1, user_api="blas"):
+        _bench_updates(data_dir)
+
+
+def _bench_updates(data_dir: Path) -> None:
     profile = load_profile()
     dataset = read_dataset(default_world(data_dir), profile)
     cache = EmbeddingCache(data_dir / "embeddings", LiteEncoder())
