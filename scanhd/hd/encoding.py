@@ -41,7 +41,7 @@ far behind (the evaluation report's binding table)."""
 DEFAULT_UNIMODAL_SHARE = 0.5
 """Chosen on validation keys carved from the training side of the default world: a quarter of
 the dimensions for the instruction alone and a quarter for the photo alone lifted average Exact
-by about 1.3 points over binding every dimension, mostly on the sampling frequency and the
+by 1.3 to 2 points over binding every dimension, mostly on the sampling frequency and the
 measurement range, which the instruction decides (the evaluation report's choices table)."""
 
 

@@ -26,9 +26,10 @@ from scanhd.hd.ops import FloatArray, cosine_similarity
 IntArray = NDArray[np.int64]
 
 DEFAULT_MARGIN = 0.15
-"""Chosen on validation keys carved from the training side of the default world (six seeds):
-margin 0 averaged 64.0% Exact, 0.05 65.7%, 0.1 68.5%, 0.15 69.2% (and the best all-five
-Exact), 0.2 67.9%, 0.3 67.0%."""
+"""Chosen on validation keys carved from the training side of the default world (six seeds,
+every dimension bound, strongest rival only): margin 0 averaged 64.0% Exact, 0.05 65.7%, 0.1
+68.5%, 0.15 69.2% (and the best all-five Exact), 0.2 67.9%, 0.3 67.0%. Pushing every rival
+within the margin then added 0.3 points of average and 0.7 of all-five Exact."""
 
 
 class AssociativeMemory:
