@@ -8,10 +8,11 @@ import tempfile
 from pathlib import Path
 
 from PIL import Image
+from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
 from flywheel.errors import NotFoundError
-from flywheel.store.models import Photo
+from flywheel.store.models import Photo, utc_now
 
 MEDIA_TYPES = {"JPEG": "image/jpeg", "PNG": "image/png", "BMP": "image/bmp", "TIFF": "image/tiff"}
 EXTENSIONS = {"image/jpeg": "jpg", "image/png": "png", "image/bmp": "bmp", "image/tiff": "tiff"}
@@ -35,14 +36,23 @@ class PhotoStore:
             _write_atomically(path, data)
         if session.get(Photo, sha256) is None:
             width, height = image.size
-            session.add(
-                Photo(
-                    sha256=sha256,
-                    media_type=media_type,
-                    size_bytes=len(data),
-                    width=width,
-                    height=height,
-                )
+            row = {
+                "sha256": sha256,
+                "media_type": media_type,
+                "size_bytes": len(data),
+                "width": width,
+                "height": height,
+                "created_at": utc_now(),
+            }
+            # The same photo may arrive from two cells at once: the second insert is a no-op
+            # instead of a key violation that would fail its request.
+            insert = (
+                postgresql.insert
+                if session.get_bind().dialect.name == "postgresql"
+                else sqlite.insert
+            )
+            session.execute(
+                insert(Photo).values(**row).on_conflict_do_nothing(index_elements=["sha256"])
             )
         return sha256
 
