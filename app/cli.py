@@ -14,7 +14,6 @@ import tempfile
 from collections.abc import Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Any
 
 from PIL import Image
 
@@ -26,7 +25,7 @@ from flywheel.models import train_model
 from flywheel.synth.world import default_world, generate_world
 from scanhd import artifact
 from scanhd.baselines import Features
-from scanhd.dataset import read_dataset
+from scanhd.dataset import parse_record, read_dataset
 from scanhd.encoders import build_encoder
 from scanhd.encoders.base import Encoder
 from scanhd.encoders.cache import EmbeddingCache
@@ -253,18 +252,7 @@ def _read_batch(path: Path) -> list[tuple[Image.Image, str]]:
     for number, line in enumerate(text.splitlines(), 1):
         if not line.strip():
             continue
-        try:
-            record: Any = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise DatasetError(source, f"not valid JSON ({exc.msg})", number) from exc
-        if not isinstance(record, dict):
-            raise DatasetError(source, "a line must be a JSON object", number)
-        for field in ("image", "instruction"):
-            if field not in record:
-                raise DatasetError(source, "missing", number, field)
-        unknown = sorted(set(record) - {"image", "instruction"})
-        if unknown:
-            raise DatasetError(source, "not a field of a request", number, unknown[0])
+        record = parse_record(line, source, number, ("image", "instruction"), "a request")
         if not isinstance(record["image"], str) or not record["image"]:
             raise DatasetError(source, "must be a file path", number, "image")
         try:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -159,22 +159,30 @@ def read_dataset(directory: str | Path, profile: SensorProfile) -> Dataset:
     )
 
 
-def _parse_line(
-    raw_line: str, manifest: Path, number: int, root: Path, profile: SensorProfile
-) -> tuple[Sample, list[int]]:
-    source = str(manifest)
+def parse_record(
+    line: str, source: str, number: int, fields: Sequence[str], kind: str = "the manifest format"
+) -> dict[str, Any]:
+    """One JSON-lines record holding exactly ``fields``; errors name the file, line and field."""
     try:
-        record = json.loads(raw_line)
+        record = json.loads(line)
     except json.JSONDecodeError as exc:
         raise DatasetError(source, f"not valid JSON ({exc.msg})", number) from exc
     if not isinstance(record, dict):
         raise DatasetError(source, "a line must be a JSON object", number)
-    missing = [name for name in FIELDS if name not in record]
+    missing = [name for name in fields if name not in record]
     if missing:
         raise DatasetError(source, "missing", number, missing[0])
-    unknown = sorted(set(record) - set(FIELDS))
+    unknown = sorted(set(record) - set(fields))
     if unknown:
-        raise DatasetError(source, "not a field of the manifest format", number, unknown[0])
+        raise DatasetError(source, f"not a field of {kind}", number, unknown[0])
+    return record
+
+
+def _parse_line(
+    raw_line: str, manifest: Path, number: int, root: Path, profile: SensorProfile
+) -> tuple[Sample, list[int]]:
+    source = str(manifest)
+    record = parse_record(raw_line, source, number, FIELDS)
     for name in _TEXT_FIELDS:
         if not isinstance(record[name], str) or not record[name].strip():
             raise DatasetError(source, "must be a non-empty string", number, name)

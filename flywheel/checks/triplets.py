@@ -9,17 +9,15 @@ format itself and keeps parameters and slots as written; only a file that is not
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from scanhd.dataset import FIELDS, MANIFEST
+from scanhd.dataset import FIELDS, MANIFEST, parse_record
 from scanhd.encoders.base import FloatArray
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.errors import DatasetError, ImageError, InstructionError
@@ -104,18 +102,7 @@ def read_triplets(directory: str | Path) -> tuple[Triplet, ...]:
 
 
 def _parse_line(line: str, source: str, number: int, root: Path) -> Triplet:
-    try:
-        record: Any = json.loads(line)
-    except json.JSONDecodeError as exc:
-        raise DatasetError(source, f"not valid JSON ({exc.msg})", number) from exc
-    if not isinstance(record, dict):
-        raise DatasetError(source, "a line must be a JSON object", number)
-    missing = [name for name in FIELDS if name not in record]
-    if missing:
-        raise DatasetError(source, "missing", number, missing[0])
-    unknown = sorted(set(record) - set(FIELDS))
-    if unknown:
-        raise DatasetError(source, "not a field of the manifest format", number, unknown[0])
+    record = parse_record(line, source, number, FIELDS)
     for name in FIELDS:
         if name in _OBJECT_FIELDS or name == "instruction":
             continue

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterator
 from datetime import timedelta
 from pathlib import Path
 from typing import Any
@@ -16,23 +15,15 @@ from flywheel.errors import ConflictError, InvalidInputError
 from flywheel.review import queue
 from flywheel.review.verdicts import FeedbackNote, VerdictInput, decide
 from flywheel.store import samples
-from flywheel.store.database import make_engine, session_factory, transaction
+from flywheel.store.database import transaction
 from flywheel.store.models import ReviewItem, Sample, Verdict
 from flywheel.store.photos import PhotoStore
 from scanhd.errors import InvalidConfigurationError
 from scanhd.images import decode_image
 from scanhd.profile import SensorProfile, load_profile
 from tests.flywheel.store.conftest import ADVICE
+from tests.flywheel.store.conftest import sessions as sessions  # the shared database fixture
 from tests.photos import encoded
-
-
-@pytest.fixture
-def sessions(backend: str) -> Iterator[sessionmaker[Session]]:
-    engine = make_engine(backend)
-    try:
-        yield session_factory(engine)
-    finally:
-        engine.dispose()
 
 
 def add_sample(session: Session, photos: PhotoStore, seed: int = 0, **changes: Any) -> Sample:
