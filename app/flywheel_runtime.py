@@ -99,6 +99,13 @@ class FlywheelRuntime:
                 "fields": {"job": job.id, "status": job.status, "version": job.candidate_version}
             },
         )
+        if job.kind == "incremental" and job.report.get("changes", {}).get("needs_full_retrain"):
+            # Rejected samples learned inside a full fit have no recorded contribution to
+            # subtract; the correction is served now, and a full fit removes them next.
+            try:
+                self.request_retrain("full", "auto: rejected samples from a full fit")
+            except ConflictError:
+                logger.info("a full retrain is due; another retrain is running")
 
     def _trigger(self) -> None:
         while not self._stop.is_set():

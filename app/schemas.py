@@ -279,3 +279,8 @@ class RetrainJobPublic(BaseModel):
     candidate_version: str | None
     promoted: bool
     report: dict[str, Any]
+
+
+class RetrainJobsPublic(BaseModel):
+    data: list[RetrainJobPublic]
+    count: int

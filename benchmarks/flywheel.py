@@ -1,5 +1,5 @@
 """The flywheel's figures: checking the default world, incremental updates beside a full
-retrain, and how soon an accepted correction answers in ``/v1/recommend``.
+retrain, and how soon a reviewer's correction answers in ``/v1/recommend``.
 
 ``python -m benchmarks.flywheel`` runs the in-process figures; the correction figure runs inside
 the service benchmark, against its real server (:func:`bench_correction`).
@@ -85,16 +85,21 @@ def _bench_updates(data_dir: Path) -> None:
 
 
 def bench_correction(server: Any, cell_key: str, reviewer: str) -> None:
-    """Accept one queued correction and time until ``/v1/recommend`` answers with it learned.
+    """Revise one queued sample as the refiner suggests and time until ``/v1/recommend``
+    answers from a model that learned the revision.
 
     ``server`` is the service benchmark's running server (its ``connection()``, ``env()`` and
     ``admin_key``); the first start put the default world's flagged samples in the queue.
     """
     status, page = _call(server, "GET", "/v1/review/queue?limit=50", reviewer)
-    items = [item for item in page.get("data", []) if item["sample"] is not None]
-    section("flywheel: one accepted correction, as the cells see it")
+    items = [
+        item
+        for item in page.get("data", [])
+        if item["sample"] is not None and (item["suggestion"] or {}).get("parameters")
+    ]
+    section("flywheel: one reviewed correction, as the cells see it")
     if status != 200 or not items:
-        print("  (no sample in the review queue to correct; figure skipped)")
+        print("  (no queued sample with a suggested correction; figure skipped)")
         return
     item = items[0]
     sample = item["sample"]

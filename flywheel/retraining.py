@@ -2,10 +2,12 @@
 
 Incremental: newly canonical samples are added with ``partial_fit`` (no full retrain) and
 rejected samples that had been learned incrementally are unlearned with the weights recorded
-when they were learned. Full: a fresh fit on every canonical training sample. Either way the
-candidate is scored on the fixed held-out samples beside its parent, and becomes active only if
-its average Exact is at most ``tolerance_points`` lower; otherwise it stays inactive with its
-report. One retrain runs at a time across every replica (a database lease).
+when they were learned; a rejected sample learned inside a full fit has no such record and is
+counted as ``needs_full_retrain`` (the service then runs a full retrain after it). Full: a
+fresh fit on every canonical training sample. Either way the candidate is scored on the fixed
+held-out samples beside its parent, and becomes active only if its average Exact is at most
+``tolerance_points`` lower; otherwise it stays inactive with its report. One retrain runs at a
+time across every replica (a database lease).
 """
 
 from __future__ import annotations

@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from typing import Annotated
+
+from fastapi import APIRouter, Query
 from fastapi.concurrency import run_in_threadpool
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.deps import AdminCaller, ReaderCaller, SessionDep, StateDep
 from app.routers.public import model_version_public, retrain_job_public
 from app.routers.responses import errors
-from app.schemas import ModelsPublic, ModelVersionPublic, RetrainCreate, RetrainJobPublic
+from app.schemas import (
+    ModelsPublic,
+    ModelVersionPublic,
+    RetrainCreate,
+    RetrainJobPublic,
+    RetrainJobsPublic,
+)
 from app.state import ServiceState
 from flywheel.errors import NotFoundError
 from flywheel.store import versions
@@ -65,6 +74,24 @@ def start_retrain(
     job_id = state.flywheel.request_retrain((body or RetrainCreate()).kind, caller.name)
     with state.sessions() as session:
         return retrain_job_public(_job(session, job_id))
+
+
+@router.get(
+    "/retrain",
+    response_model=RetrainJobsPublic,
+    summary="Retrain jobs, newest first",
+    responses=errors(401, 403, 503),
+)
+def list_retrains(
+    session: SessionDep,
+    caller: ReaderCaller,
+    limit: Annotated[int, Query(ge=1, le=200)] = 20,
+) -> RetrainJobsPublic:
+    jobs = session.scalars(
+        select(RetrainJob).order_by(RetrainJob.started_at.desc()).limit(limit)
+    ).all()
+    count = session.scalar(select(func.count()).select_from(RetrainJob)) or 0
+    return RetrainJobsPublic(data=[retrain_job_public(job) for job in jobs], count=count)
 
 
 @router.get(

@@ -136,12 +136,28 @@ def test_reviewed_corrections_retrain_the_memories(
         assert job["status"] == "promoted", job
         holdout = job["report"]["holdout"]
         assert holdout["candidate"] >= holdout["parent"] - 0.5
+        assert job["kind"] == "incremental"
         assert job["report"]["changes"]["learned"] >= len(caught)
+        assert job["report"]["changes"]["needs_full_retrain"] == len(caught)
         deadline = time.monotonic() + 5
         while client.get("/readyz").json().get("model_version") != job["candidate_version"]:
             assert time.monotonic() < deadline
             time.sleep(0.1)
         after = exact_share(client, as_admin, world, faults["truth"])
+
+        # The wrong originals were learned inside the first start's full fit, so a full
+        # retrain follows by itself to take them out.
+        deadline = time.monotonic() + 180
+        while True:
+            jobs = client.get("/v1/models/retrain", headers=as_admin).json()["data"]
+            full = [job for job in jobs if job["kind"] == "full"]
+            if full and full[0]["status"] != "running":
+                break
+            assert time.monotonic() < deadline, jobs
+            time.sleep(0.5)
+        assert full[0]["status"] in ("promoted", "rejected"), full[0]
+        assert full[0]["parent_version"] == job["candidate_version"]
+
         # Another replica's retrain holds the lease: this one refuses to start a second.
         state = client.app.state.scanhd  # type: ignore[attr-defined]
         assert leases.acquire(state.sessions, RETRAIN_LEASE, "replica-2", timedelta(minutes=1))
