@@ -58,7 +58,6 @@ def build_state(settings: Settings) -> ServiceState:
         text_cache_size=settings.text_cache_size,
     )
     checker = StoreChecker(sessions, encoder, profile, photos)
-    checker.refresh()
     flywheel = FlywheelRuntime(sessions, encoder, profile, photos, registry, settings, checker)
     return ServiceState(
         settings, engine, sessions, profile, encoder, photos, registry, recommending, flywheel

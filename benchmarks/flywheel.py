@@ -92,14 +92,15 @@ def bench_correction(server: Any, cell_key: str, reviewer: str) -> None:
     ``admin_key``); the first start put the default world's flagged samples in the queue.
     """
     status, page = _call(server, "GET", "/v1/review/queue?limit=50", reviewer)
+    # A training sample: a held-out one is never learned, so its revision retrains nothing.
     items = [
         item
         for item in page.get("data", [])
-        if item["sample"] is not None and (item["suggestion"] or {}).get("parameters")
+        if item["sample"] is not None and item["sample"]["split"] == "train"
     ]
     section("flywheel: one reviewed correction, as the cells see it")
     if status != 200 or not items:
-        print("  (no queued sample with a suggested correction; figure skipped)")
+        print("  (no queued training sample to correct; figure skipped)")
         return
     item = items[0]
     sample = item["sample"]
@@ -127,6 +128,16 @@ def bench_correction(server: Any, cell_key: str, reviewer: str) -> None:
         return
     row("verdict -> first answer by the retrained model", first, "s", at_most(2))
     row("verdict -> every answer by it (10 in a row)", every, "s", at_most(2))
+
+
+def _corrected(item: dict[str, Any]) -> dict[str, Any]:
+    """The refiner's suggested parameters, or the light intensity a reviewer would change."""
+    suggested = (item["suggestion"] or {}).get("parameters")
+    if suggested:
+        return dict(suggested)
+    parameters = dict(item["sample"]["parameters"])
+    parameters["light_intensity"] = "low" if parameters["light_intensity"] != "low" else "normal"
+    return parameters
 
 
 def _call(

@@ -1,7 +1,8 @@
 """The consistency checks on stored samples, against the store's canonical samples.
 
 The reference (the canonical training samples, with their stored photo embeddings) is fitted
-in a background thread and swapped in whole when ready, so a request never waits for a fit;
+in a background thread on first need and swapped in whole when ready, so a request never waits
+for a fit;
 until the first fit is ready (or while the store has fewer than two canonical keys) a sample
 gets the checks that need no reference, ``instruction`` and ``physical``, and the others are
 reported as skipped with that reason.
@@ -68,6 +69,8 @@ class StoreChecker:
         triplet = triplet_of(sample)
         checker = self._checker
         if checker is None:
+            if not self._refresh_lock.locked():
+                self.refresh()  # fitted on first need, so idle workers spend nothing on it
             return [result.to_json() for result in self._without_reference(triplet)]
         embeddings = Embeddings(
             image_embeddings(session, [sample], self._encoder, self._photos),
