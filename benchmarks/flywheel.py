@@ -84,13 +84,20 @@ def _bench_updates(data_dir: Path) -> None:
     row("full retrain / incremental update of one key", full_s / batch_s, "x")
 
 
-def bench_correction(server: Any, cell_key: str, reviewer: str) -> None:
+def bench_correction(server: Any, cell_key: str, reviewer: str, admin: str) -> None:
     """Revise one queued sample as the refiner suggests and time until ``/v1/recommend``
     answers from a model that learned the revision.
 
-    ``server`` is the service benchmark's running server (its ``connection()``, ``env()`` and
-    ``admin_key``); the first start put the default world's flagged samples in the queue.
+    ``server`` is the service benchmark's running server (its ``connection()``); the first
+    start put the default world's flagged samples in the queue. The first start's model is
+    activated again first (a rollback): a version trained outside the flywheel, as the
+    activation figure's is, is retrained in full rather than incrementally.
     """
+    _, models = _call(server, "GET", "/v1/models", admin)
+    first = min(models["data"], key=lambda version: version["created_at"])["version"]
+    status, _ = _call(server, "POST", f"/v1/models/{first}/activate", admin)
+    assert status == 200, status
+    time.sleep(1.0)  # every worker follows within the poll interval
     status, page = _call(server, "GET", "/v1/review/queue?limit=50", reviewer)
     # A training sample: a held-out one is never learned, so its revision retrains nothing.
     items = [

@@ -644,7 +644,8 @@ def main() -> None:
             bench_stages(single)
             bench_soak(server, bodies, arguments.soak, time_limit_s=SOAK_LIMIT_S)
             bench_activation(server, bodies, source)
-            bench_correction(server, server.cell_key, create_key(server, "reviewer"))
+            reviewer = create_key(server, "reviewer")
+            bench_correction(server, server.cell_key, reviewer, server.admin_key)
 
 
 if __name__ == "__main__":

@@ -131,6 +131,7 @@ class Retrainer:
                 job = session.get(RetrainJob, started.job_id)
                 assert job is not None
                 job.status, job.report, job.promoted = status, report, promoted
+                job.kind = str(report.get("kind", job.kind))  # an incremental may run as full
                 job.parent_version = report.get("parent")
                 job.candidate_version, job.finished_at = candidate, utc_now()
         finally:
@@ -147,6 +148,11 @@ class Retrainer:
             parent_bytes = versions.get_version(session, parent_version, with_artifact=True)
             parent_data = parent_bytes.artifact
             lineage = _lineage(session, parent_version)
+            known = _has_contributions(session, lineage)
+        if kind == "incremental" and not known:
+            # A version registered from outside the flywheel (trained elsewhere) says nothing
+            # about which stored samples it learned, so adding to it would learn them twice.
+            kind = "full"
         parent = artifact.load(
             parent_data, encoder_fingerprint=self._encoder.fingerprint(), profile=self._profile
         )
@@ -280,6 +286,14 @@ def _lineage(session: Session, version: str) -> list[str]:
         chain.append(current)
         current = versions.get_version(session, current).parent
     return chain
+
+
+def _has_contributions(session: Session, lineage: list[str]) -> bool:
+    """Whether any version of the lineage recorded the samples it learned."""
+    found = session.scalar(
+        select(Contribution.sample_id).where(Contribution.model_version.in_(lineage)).limit(1)
+    )
+    return found is not None
 
 
 def _learned_state(
