@@ -55,7 +55,7 @@ class FlywheelRuntime:
             profile,
             photos,
             RetrainPolicy(tolerance_points=settings.retrain_tolerance_points),
-            on_promote=lambda version: registry.sync(),
+            on_promote=registry.install,
         )
         self._wake = threading.Event()
         self._stop = threading.Event()

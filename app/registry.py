@@ -86,6 +86,15 @@ class ModelRegistry:
         logger.info("activated model version %s", version)
         return model
 
+    def install(
+        self, version: str, recommender: ScanHDRecommender, manifest: dict[str, Any]
+    ) -> None:
+        """Serve a model this process built and already activated in the database (a retrain's
+        candidate), without reading it back; other processes load it through :meth:`sync`."""
+        with self._load_lock:
+            self._current = LoadedModel(version, recommender, manifest)
+        logger.info("now serving model version %s", version)
+
     def sync(self) -> None:
         """Follow the database's active version; a version that fails to load is skipped."""
         with self._sessions() as session:

@@ -114,19 +114,18 @@ def bench_correction(server: Any, cell_key: str, reviewer: str, admin: str) -> N
     photo = _photo(server, sample["id"], reviewer)
     before = _answer_version(server, cell_key, photo, sample["instruction"])
     _call(server, "POST", f"/v1/review/{item['id']}/claim", reviewer)
-    accepted = time.perf_counter()
-    status, _ = _call(
-        server, "POST", f"/v1/review/{item['id']}/verdict", reviewer, {"decision": "accept"}
-    )
+    revised = time.perf_counter()
+    revision = {"decision": "revise", "parameters": _corrected(item)}
+    status, _ = _call(server, "POST", f"/v1/review/{item['id']}/verdict", reviewer, revision)
     assert status == 200, status
     first = every = None
     streak = 0
-    while time.perf_counter() - accepted < VISIBLE_TIMEOUT_S:
+    while time.perf_counter() - revised < VISIBLE_TIMEOUT_S:
         if _answer_version(server, cell_key, photo, sample["instruction"]) != before:
-            first = first or time.perf_counter() - accepted
+            first = first or time.perf_counter() - revised
             streak += 1
             if streak == 10:  # ten answers in a row, so both workers have it
-                every = time.perf_counter() - accepted
+                every = time.perf_counter() - revised
                 break
         else:
             streak = 0

@@ -82,7 +82,7 @@ class Retrainer:
         profile: SensorProfile,
         photos: PhotoStore,
         policy: RetrainPolicy | None = None,
-        on_promote: Callable[[str], None] | None = None,
+        on_promote: Callable[[str, ScanHDRecommender, dict[str, Any]], None] | None = None,
     ) -> None:
         self._sessions = sessions
         self._encoder = encoder
@@ -90,6 +90,7 @@ class Retrainer:
         self._photos = photos
         self._policy = policy or RetrainPolicy()
         self._on_promote = on_promote
+        self._texts: dict[str, FloatArray] = {}
 
     def running(self) -> str | None:
         """Who holds the retrain lease, if a retrain is running anywhere."""
@@ -120,13 +121,14 @@ class Retrainer:
         """Run a begun retrain to the end, record its outcome and release the lease."""
         try:
             try:
-                report, candidate, promoted = self._retrain(started.kind)
+                report, candidate, promoted, model = self._retrain(started.kind)
                 status = (
                     "promoted" if promoted else ("skipped" if candidate is None else "rejected")
                 )
             except Exception as exc:
                 logger.exception("retrain failed")
                 report, candidate, promoted, status = {"error": str(exc)}, None, False, "failed"
+                model = None
             with transaction(self._sessions) as session:
                 job = session.get(RetrainJob, started.job_id)
                 assert job is not None
@@ -136,11 +138,14 @@ class Retrainer:
                 job.candidate_version, job.finished_at = candidate, utc_now()
         finally:
             leases.release(self._sessions, RETRAIN_LEASE, started.holder)
-        if promoted and candidate is not None and self._on_promote is not None:
-            self._on_promote(candidate)
+        if promoted and candidate is not None and model is not None and self._on_promote:
+            self._on_promote(candidate, *model)
         return job
 
-    def _retrain(self, kind: Kind) -> tuple[dict[str, Any], str | None, bool]:
+    def _retrain(
+        self, kind: Kind
+    ) -> tuple[dict[str, Any], str | None, bool, tuple[ScanHDRecommender, dict[str, Any]] | None]:
+        """-> (report, candidate version, promoted, the candidate and its manifest)."""
         with self._sessions() as session:
             parent_version = versions.active_version(session)
             if parent_version is None:
@@ -162,7 +167,12 @@ class Retrainer:
         else:
             candidate, changes, weights = self._full(parent.recommender)
         if candidate is None:
-            return {"parent": parent_version, "changes": changes, "skipped": True}, None, False
+            return (
+                {"parent": parent_version, "changes": changes, "skipped": True},
+                None,
+                False,
+                None,
+            )
         before = self._score(parent.recommender, holdout)
         after = self._score(candidate, holdout)
         promoted = after >= before - self._policy.tolerance_points
@@ -200,7 +210,7 @@ class Retrainer:
             if promoted:
                 versions.set_active(session, version, "retrain")
         report = {"parent": parent_version, **metrics, "promoted": promoted, "version": version}
-        return report, version, promoted
+        return report, version, promoted, (candidate, manifest)
 
     def _incremental(
         self, parent_data: bytes, lineage: list[str]
@@ -258,13 +268,13 @@ class Retrainer:
 
     def _batch(self, *conditions: Any, exclude: set[str] | None = None) -> Batch:
         with self._sessions() as session:
-            rows = [
-                row
-                for row in session.scalars(select(Sample).where(*conditions).order_by(Sample.id))
-                if exclude is None or row.id not in exclude
-            ]
+            if exclude is not None:
+                # Only the ids first: an update usually adds a handful to thousands learned.
+                ids = session.scalars(select(Sample.id).where(*conditions)).all()
+                conditions = (Sample.id.in_([i for i in ids if i not in exclude]),)
+            rows = list(session.scalars(select(Sample).where(*conditions).order_by(Sample.id)))
             images = image_embeddings(session, rows, self._encoder, self._photos)
-        texts = text_embeddings(self._encoder, [row.instruction for row in rows])
+        texts = text_embeddings(self._encoder, [row.instruction for row in rows], self._texts)
         targets = np.asarray(
             [list(self._profile.encode(row.parameters).values()) for row in rows], dtype=np.int64
         ).reshape(len(rows), len(self._profile.parameters))

@@ -10,7 +10,9 @@ reported as skipped with that reason.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import threading
 from collections.abc import Sequence
 from typing import Any
@@ -32,6 +34,7 @@ from scanhd.profile import SensorProfile
 logger = logging.getLogger("scanhd.checks")
 
 NO_REFERENCE = "no fitted reference of canonical samples yet"
+REFIT_NICENESS = 10
 
 
 class StoreChecker:
@@ -94,6 +97,9 @@ class StoreChecker:
         ]
 
     def _refit(self) -> None:
+        with contextlib.suppress(OSError):
+            # A background fit must not slow the requests and retrains of this worker.
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), REFIT_NICENESS)
         with self._refresh_lock:
             try:
                 with self._sessions() as session:

@@ -12,6 +12,9 @@ from flywheel.store.photos import PhotoStore
 from scanhd.encoders.base import Encoder, FloatArray
 from scanhd.images import decode_image
 
+TEXT_CACHE_LIMIT = 50_000
+"""Distinct instructions a text-embedding cache keeps (about 75 MB of MiniLM vectors)."""
+
 
 def image_embeddings(
     session: Session, rows: Sequence[Sample], encoder: Encoder, photos: PhotoStore
@@ -29,11 +32,20 @@ def image_embeddings(
     return np.stack([np.frombuffer(row.image_embedding or b"", dtype=np.float32) for row in rows])
 
 
-def text_embeddings(encoder: Encoder, instructions: Sequence[str]) -> FloatArray:
-    """Instruction embeddings ``(n, d_t)``, each distinct instruction encoded once."""
-    distinct = sorted(set(instructions))
-    if not distinct:
+def text_embeddings(
+    encoder: Encoder, instructions: Sequence[str], cache: dict[str, FloatArray] | None = None
+) -> FloatArray:
+    """Instruction embeddings ``(n, d_t)``, each distinct instruction encoded once.
+
+    With ``cache``, instructions seen before are not encoded again (a plant's instructions
+    repeat); the cache is emptied when it holds :data:`TEXT_CACHE_LIMIT` of them.
+    """
+    known = cache if cache is not None else {}
+    missing = sorted(set(instructions) - set(known))
+    if missing:
+        if len(known) + len(missing) > TEXT_CACHE_LIMIT:
+            known.clear()
+        known.update(zip(missing, encoder.encode_texts(missing), strict=True))
+    if not instructions:
         return np.zeros((0, encoder.text_dim), dtype=np.float32)
-    encoded = encoder.encode_texts(distinct)
-    row = {text: index for index, text in enumerate(distinct)}
-    return encoded[[row[text] for text in instructions]]
+    return np.stack([known[text] for text in instructions]).astype(np.float32, copy=False)
