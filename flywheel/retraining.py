@@ -15,7 +15,7 @@ from __future__ import annotations
 import logging
 import uuid
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from datetime import timedelta
 from typing import Any, Literal
 
@@ -34,7 +34,6 @@ from scanhd.encoders.base import Encoder, FloatArray
 from scanhd.metrics import parameter_metrics
 from scanhd.profile import SensorProfile
 from scanhd.recommender import ScanHDRecommender
-from scanhd.training import TrainingConfig
 
 logger = logging.getLogger("scanhd.retrain")
 
@@ -250,9 +249,9 @@ class Retrainer:
         data = self._batch(Sample.status == "canonical", Sample.split == "train")
         if not len(data):
             return None, {"learned": 0, "unlearned": 0, "needs_full_retrain": 0}, []
-        hyper = parent.hyperparameters()
-        config = TrainingConfig(**{k: hyper[k] for k in asdict(TrainingConfig()) if k in hyper})
-        candidate = config.recommender(self._profile).fit(data.images, data.texts, data.targets)
+        # The parent's hyperparameters, as an artifact rebuilds a recommender from them.
+        candidate = ScanHDRecommender(self._profile, **parent.hyperparameters())
+        candidate.fit(data.images, data.texts, data.targets)
         candidate.review_thresholds_ = parent.review_thresholds_
         changes = {"learned": len(data), "unlearned": 0, "needs_full_retrain": 0}
         return candidate, changes, [(sid, "learned", None) for sid in data.ids]
@@ -267,7 +266,7 @@ class Retrainer:
         return list(rows)
 
     def _batch(self, *conditions: Any, exclude: set[str] | None = None) -> Batch:
-        with self._sessions() as session:
+        with self._sessions() as session, session.begin():  # keeps embeddings computed here
             if exclude is not None:
                 # Only the ids first: an update usually adds a handful to thousands learned.
                 ids = session.scalars(select(Sample.id).where(*conditions)).all()

@@ -14,7 +14,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
 from flywheel.errors import NotFoundError
-from flywheel.store.models import Feedback, RecommendationRecord, Sample, SampleEvent
+from flywheel.store import samples
+from flywheel.store.models import Feedback, RecommendationRecord
 from scanhd.profile import SensorProfile
 
 OUTCOMES = ("ok", "saturated", "clipped", "dropouts", "too_sparse", "other")
@@ -82,23 +83,16 @@ def record_feedback(
     disagreements = [
         name for name, value in used.items() if recommendation.parameters[name]["value"] != value
     ]
-    sample = Sample(
-        instruction=recommendation.instruction,
-        photo_sha256=recommendation.photo_sha256,
-        parameters=used,
-        provenance="feedback",
-        status="candidate",
-    )
-    session.add(sample)
-    session.flush()
-    session.add(
-        SampleEvent(
-            sample_id=sample.id,
-            actor=actor,
-            action="created",
-            changes={"status": [None, "candidate"], "parameters": [None, used]},
-            reason=f"feedback on recommendation {recommendation.id}: outcome {feedback.outcome}",
-        )
+    sample = samples.add_sample(
+        session,
+        samples.SampleInput(
+            instruction=recommendation.instruction,
+            photo_sha256=recommendation.photo_sha256,
+            parameters=used,
+            provenance="feedback",
+        ),
+        actor=actor,
+        reason=f"feedback on recommendation {recommendation.id}: outcome {feedback.outcome}",
     )
     row = Feedback(
         recommendation_id=recommendation.id,
