@@ -102,7 +102,7 @@ class StoreChecker:
             os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), REFIT_NICENESS)
         with self._refresh_lock:
             try:
-                with self._sessions() as session:
+                with self._sessions() as session, session.begin():
                     rows = list(
                         session.scalars(
                             select(Sample)

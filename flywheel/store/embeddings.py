@@ -19,14 +19,16 @@ TEXT_CACHE_LIMIT = 50_000
 def image_embeddings(
     session: Session, rows: Sequence[Sample], encoder: Encoder, photos: PhotoStore
 ) -> FloatArray:
-    """Stored photo embeddings ``(n, d_o)``; computed (and kept) for samples that have none."""
+    """Stored photo embeddings ``(n, d_o)``; computed for samples that have none.
+
+    A computed embedding is set on its sample and kept when the caller's transaction commits;
+    committing is the caller's decision (a check runs inside a verdict's transaction).
+    """
     for row in rows:
         if row.image_embedding is None:
             data, _ = photos.read(session, row.photo_sha256)
             embedding = encoder.encode_images([decode_image(data)])[0]
             row.image_embedding = embedding.astype(np.float32).tobytes()
-    if any(row in session.dirty for row in rows):
-        session.commit()
     if not rows:
         return np.zeros((0, encoder.image_dim), dtype=np.float32)
     return np.stack([np.frombuffer(row.image_embedding or b"", dtype=np.float32) for row in rows])
