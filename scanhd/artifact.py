@@ -148,7 +148,8 @@ def load(
             f"{name}: model {manifest['version']} was trained for profile "
             f"{manifest['profile']['name']} with other levels than profile {profile.name}"
         )
-    hyper = manifest["hyperparameters"]
+    # A model saved before the photo offsets existed projected through zero.
+    hyper = {"image_offset": 0.0, **manifest["hyperparameters"]}
     recommender = ScanHDRecommender(profile, **hyper)
     try:
         recommender.load_state(arrays)

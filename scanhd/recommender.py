@@ -14,7 +14,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from scanhd.errors import NotFittedError
-from scanhd.hd.encoding import DEFAULT_BINDING, DEFAULT_UNIMODAL_SHARE, Binding, BindingEncoder
+from scanhd.hd.encoding import (
+    DEFAULT_BINDING,
+    DEFAULT_IMAGE_OFFSET,
+    DEFAULT_UNIMODAL_SHARE,
+    Binding,
+    BindingEncoder,
+)
 from scanhd.hd.memory import DEFAULT_MARGIN, AssociativeMemory
 from scanhd.hd.ops import FloatArray
 from scanhd.profile import Level, SensorProfile
@@ -61,6 +67,7 @@ class ScanHDRecommender:
         dim: hypervector dimensionality ``D``.
         binding: how photo and instruction are combined (see :mod:`scanhd.hd.encoding`).
         unimodal_share: share of the dimensions that carry photo and instruction unbound.
+        image_offset: scale of the random offsets in the photo's sign projection.
         learning_rate, epochs, batch_size, margin: training hyperparameters of every memory
             (see :class:`~scanhd.hd.memory.AssociativeMemory`).
         seed: seed of the projections and of the refinement order.
@@ -73,6 +80,7 @@ class ScanHDRecommender:
         dim: int = 10_000,
         binding: Binding = DEFAULT_BINDING,
         unimodal_share: float = DEFAULT_UNIMODAL_SHARE,
+        image_offset: float = DEFAULT_IMAGE_OFFSET,
         learning_rate: float = 0.05,
         epochs: int = 20,
         batch_size: int = 16,
@@ -84,6 +92,7 @@ class ScanHDRecommender:
         self.dim = dim
         self.binding = binding
         self.unimodal_share = unimodal_share
+        self.image_offset = image_offset
         self.learning_rate = learning_rate
         self.epochs = epochs
         self.batch_size = batch_size
@@ -97,6 +106,7 @@ class ScanHDRecommender:
             "dim": self.dim,
             "binding": self.binding,
             "unimodal_share": self.unimodal_share,
+            "image_offset": self.image_offset,
             "learning_rate": self.learning_rate,
             "epochs": self.epochs,
             "batch_size": self.batch_size,
@@ -270,7 +280,12 @@ class ScanHDRecommender:
 
     def _encoder(self) -> BindingEncoder:
         return BindingEncoder(
-            self.dim, self.binding, self.seed, self.modalities, self.unimodal_share
+            self.dim,
+            self.binding,
+            self.seed,
+            self.modalities,
+            self.unimodal_share,
+            self.image_offset,
         )
 
     def _memory(self, index: int, n_classes: int) -> AssociativeMemory:

@@ -14,7 +14,12 @@ from scanhd.dataset import MANIFEST, Dataset
 from scanhd.encoders.base import Encoder, FloatArray
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.errors import DatasetError, ImageError
-from scanhd.hd.encoding import DEFAULT_BINDING, DEFAULT_UNIMODAL_SHARE, Binding
+from scanhd.hd.encoding import (
+    DEFAULT_BINDING,
+    DEFAULT_IMAGE_OFFSET,
+    DEFAULT_UNIMODAL_SHARE,
+    Binding,
+)
 from scanhd.hd.memory import DEFAULT_MARGIN
 from scanhd.metrics import parameter_metrics
 from scanhd.profile import SensorProfile
@@ -29,6 +34,7 @@ class TrainingConfig:
     dim: int = 10_000
     binding: Binding = DEFAULT_BINDING
     unimodal_share: float = DEFAULT_UNIMODAL_SHARE
+    image_offset: float = DEFAULT_IMAGE_OFFSET
     learning_rate: float = 0.05
     epochs: int = 20
     batch_size: int = 16
@@ -47,6 +53,7 @@ class TrainingConfig:
             dim=self.dim,
             binding=self.binding,
             unimodal_share=self.unimodal_share,
+            image_offset=self.image_offset,
             learning_rate=self.learning_rate,
             epochs=self.epochs,
             batch_size=self.batch_size,

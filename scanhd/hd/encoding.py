@@ -18,6 +18,13 @@ second, the binding on the rest. The similarity then adds each modality's kernel
 binding's, so a memory can lean on the instruction alone where a parameter depends on it alone
 (the sampling frequency follows the requested detail, whatever the photo shows) instead of
 reading it through a photo that changes with every view.
+
+The photo's projection is shifted by seeded random offsets before its sign, ``sgn(E_o e_o + b)``
+with ``b ~ N(0, image_offset^2)`` per dimension: a sign projection through a random threshold
+rather than through zero. The offsets pin part of the photo's dimensions to one sign, so the
+photo moves fewer dimensions and weighs less against the instruction in every segment; on
+validation keys that helped the measurement range (which the instruction decides) and the
+all-five Exact most, while the photo alone reads the light intensity slightly worse.
 """
 
 from __future__ import annotations
@@ -38,6 +45,11 @@ DEFAULT_BINDING: Binding = "both"
 """Chosen on validation keys carved from the training side of the default world: ``both``
 matched ``bundle`` on average Exact and beat it on all-five Exact; ``hadamard`` alone trailed
 far behind (the evaluation report's binding table)."""
+DEFAULT_IMAGE_OFFSET = 0.5
+"""Chosen by 5-fold validation by key inside the training side of the default world's row
+split, on two disjoint sets of seeds (2 and 3 seeds): offsets of scale 0.5 lifted average Exact
+by 1.2 and 0.9 points and all-five Exact by 1.7 and 3.1 points over no offsets; scale 1 and 1.5
+lost ground (the evaluation report's choices table repeats the comparison)."""
 DEFAULT_UNIMODAL_SHARE = 0.5
 """Chosen on validation keys carved from the training side of the default world: a quarter of
 the dimensions for the instruction alone and a quarter for the photo alone lifted average Exact
@@ -56,6 +68,8 @@ class BindingEncoder:
             (used by the modality ablation).
         unimodal_share: share of the dimensions that carry the instruction and the photo
             unbound, half each; the binding fills the rest.
+        image_offset: standard deviation of the random offsets added to the photo's projection
+            before its sign; 0 projects through zero.
     """
 
     def __init__(
@@ -65,12 +79,14 @@ class BindingEncoder:
         seed: int = 0,
         modalities: Literal["both", "image", "text"] = "both",
         unimodal_share: float = DEFAULT_UNIMODAL_SHARE,
+        image_offset: float = DEFAULT_IMAGE_OFFSET,
     ) -> None:
         self.dim = dim
         self.binding = binding
         self.seed = seed
         self.modalities = modalities
         self.unimodal_share = unimodal_share
+        self.image_offset = image_offset
 
     def fit(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> BindingEncoder:
         """Learn per-feature standardisation and draw the projections.
@@ -83,11 +99,16 @@ class BindingEncoder:
             raise ValueError(f"modalities must be both, image or text, not {self.modalities!r}")
         if not 0 <= self.unimodal_share < 1:
             raise ValueError(f"unimodal_share must lie in [0, 1), not {self.unimodal_share!r}")
+        if not self.image_offset >= 0:
+            raise ValueError(f"image_offset must be 0 or more, not {self.image_offset!r}")
         rng = np.random.default_rng(self.seed)
         self.image_mean_, self.image_scale_ = _standardisation(image_embeddings)
         self.text_mean_, self.text_scale_ = _standardisation(text_embeddings)
         self.image_projection_ = random_bipolar(self.dim, image_embeddings.shape[1], rng)
         self.text_projection_ = random_bipolar(self.dim, text_embeddings.shape[1], rng)
+        # Drawn after the projections, so that the offsets leave them as they were without.
+        offsets = rng.standard_normal(self.dim).astype(np.float32)
+        self.image_offsets_ = (np.float32(self.image_offset) * offsets).astype(np.float32)
         self.layout_ = self._layout()
         self._prepare()
         return self
@@ -113,7 +134,9 @@ class BindingEncoder:
         if self.modalities == "text":
             return np.zeros((image_embeddings.shape[0], self.dim), dtype=np.float32)
         standard = (image_embeddings.astype(np.float32) - self.image_mean_) * self.image_scale_
-        projected: FloatArray = (standard @ self._image_matrix).astype(np.float32, copy=False)
+        projected: FloatArray = (standard @ self._image_matrix + self.image_offsets_).astype(
+            np.float32, copy=False
+        )
         return projected
 
     def project_texts(self, text_embeddings: FloatArray) -> FloatArray:
@@ -152,6 +175,7 @@ class BindingEncoder:
             "text_scale": self.text_scale_,
             "image_projection": self.image_projection_,
             "text_projection": self.text_projection_,
+            "image_offsets": self.image_offsets_,
             "layout": self.layout_,
         }
 
@@ -163,6 +187,15 @@ class BindingEncoder:
         self.text_scale_ = arrays["text_scale"].astype(np.float32)
         self.image_projection_ = arrays["image_projection"].astype(np.int8)
         self.text_projection_ = arrays["text_projection"].astype(np.int8)
+        # A model saved before the offsets existed was projected through zero.
+        if "image_offsets" in arrays:
+            self.image_offsets_ = arrays["image_offsets"].astype(np.float32)
+        elif self.image_offset == 0:
+            self.image_offsets_ = np.zeros(self.dim, dtype=np.float32)
+        else:
+            raise ValueError(f"no image_offsets for image_offset {self.image_offset}")
+        if self.image_offsets_.shape != (self.dim,):
+            raise ValueError(f"image_offsets has shape {self.image_offsets_.shape}")
         # A model saved before the unimodal segments existed has no layout and is refused here
         # rather than decoded with dimensions that mean something else.
         self.layout_ = arrays["layout"].astype(np.int64)

@@ -82,3 +82,44 @@ def test_a_model_without_or_with_another_layout_is_refused(train_set: Embeddings
         BindingEncoder(dim=1024).load_state({k: v for k, v in state.items() if k != "layout"})
     with pytest.raises(ValueError, match="layout"):
         BindingEncoder(dim=1024, unimodal_share=0.0).load_state(state)
+
+
+def test_photo_offsets_are_seeded_saved_and_leave_the_projections_alone(
+    train_set: Embeddings,
+) -> None:
+    images, texts = train_set.images[:300], train_set.texts[:300]
+    plain = BindingEncoder(dim=2048, seed=4, image_offset=0.0).fit(images, texts)
+    offset = BindingEncoder(dim=2048, seed=4, image_offset=0.5).fit(images, texts)
+    assert np.array_equal(plain.image_projection_, offset.image_projection_)
+    assert not plain.image_offsets_.any()
+    assert offset.image_offsets_.std() == pytest.approx(0.5, rel=0.1)
+    shift = offset.project_images(images) - plain.project_images(images)
+    np.testing.assert_allclose(
+        shift, np.broadcast_to(offset.image_offsets_, shift.shape), atol=1e-5
+    )
+    # The offsets pin part of the photo's dimensions: its views agree on more of them.
+    photo = slice(int(offset.layout_[0]), int(offset.layout_[1]))
+    plain_agreement = cosine_similarity(
+        plain.transform(images, texts)[:, photo], plain.transform(images, texts)[:, photo]
+    ).mean()
+    offset_agreement = cosine_similarity(
+        offset.transform(images, texts)[:, photo], offset.transform(images, texts)[:, photo]
+    ).mean()
+    assert offset_agreement > plain_agreement + 0.05
+    # The instruction alone never sees them.
+    text_only = BindingEncoder(dim=2048, seed=4, modalities="text").fit(images, texts)
+    assert not text_only.project_images(images).any()
+
+
+def test_a_state_without_offsets_loads_only_for_a_model_without_them(
+    train_set: Embeddings,
+) -> None:
+    images, texts = train_set.images[:100], train_set.texts[:100]
+    arrays = BindingEncoder(dim=1024, seed=1, image_offset=0.0).fit(images, texts).state()
+    older = {name: value for name, value in arrays.items() if name != "image_offsets"}
+    restored = BindingEncoder(dim=1024, seed=1, image_offset=0.0).load_state(older)
+    assert not restored.image_offsets_.any()
+    with pytest.raises(ValueError, match="no image_offsets"):
+        BindingEncoder(dim=1024, seed=1, image_offset=0.5).load_state(older)
+    with pytest.raises(ValueError, match="image_offset must be 0 or more"):
+        BindingEncoder(dim=1024, image_offset=-1.0).fit(images, texts)
