@@ -105,7 +105,9 @@ def markdown(report: dict[str, Any], profile: SensorProfile, plots: Sequence[str
         "where the photo does not matter (sampling frequency, measurement range); the wider "
         "refinement margin (0.15) keeps sharpening boundaries that the training keys already "
         "satisfy. The refinement also pushes away every rival within the margin, not only the "
-        "strongest.",
+        "strongest. The photo's sign projection goes through random thresholds (scale 0.5), "
+        "which pins part of its dimensions and weighs the photo a little less against the "
+        "instruction.",
         "",
         *_choice_table(report["choices"]),
         "",
