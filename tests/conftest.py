@@ -10,7 +10,13 @@ import pytest
 
 from flywheel.store.database import sqlite_url, upgrade
 from scanhd.profile import SensorProfile, load_profile
-from tests.postgres import INSTALL_HINT, REQUIRE_ENV, PostgresServer, find_binaries
+from tests.postgres import (
+    INSTALL_HINT,
+    REQUIRE_ENV,
+    PostgresServer,
+    find_binaries,
+    running_server,
+)
 
 BACKENDS = ("sqlite", "postgresql")
 
@@ -34,12 +40,8 @@ def postgres_binaries() -> Path:
 @pytest.fixture(scope="session")
 def postgres(postgres_binaries: Path) -> Iterator[PostgresServer]:
     """One PostgreSQL server for the whole run; every test takes its own database from it."""
-    server = PostgresServer(postgres_binaries)
-    try:
-        server.start()
+    with running_server(postgres_binaries) as server:
         yield server
-    finally:
-        server.remove()
 
 
 @pytest.fixture(params=BACKENDS)

@@ -14,6 +14,8 @@ import shutil
 import socket
 import subprocess
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import psycopg
@@ -120,3 +122,14 @@ class PostgresServer:
             raise RuntimeError(
                 f"{program} failed ({result.returncode}): {result.stderr.strip()}\n{tail}"
             )
+
+
+@contextmanager
+def running_server(binaries: Path) -> Iterator[PostgresServer]:
+    """A started server, stopped and deleted on exit (also when it fails to start)."""
+    server = PostgresServer(binaries)
+    try:
+        server.start()
+        yield server
+    finally:
+        server.remove()

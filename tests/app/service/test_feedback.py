@@ -5,6 +5,7 @@ import pytest
 from flywheel.store.models import Feedback, Sample, SampleEvent
 from scanhd.profile import SensorProfile
 from tests.app.service.conftest import Service
+from tests.app.service.errors import assert_error
 
 
 def advice_of(recommendation: dict[str, Any]) -> dict[str, Any]:
@@ -169,8 +170,7 @@ def test_feedback_on_an_unknown_recommendation_is_404(
             "outcome": "ok",
         },
     )
-    assert response.status_code == 404
-    assert response.json()["error"]["code"] == "not_found"
+    assert_error(response, 404, "not_found")
     assert service.count(Feedback) == 0
 
 

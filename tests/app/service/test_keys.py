@@ -16,6 +16,7 @@ from flywheel.store.database import (
 from flywheel.store.keys import authenticate, revoke_key
 from flywheel.store.models import ApiKey
 from tests.app.service.conftest import Service
+from tests.app.service.errors import assert_error
 
 PROTECTED = [
     ("post", "/v1/recommend"),
@@ -30,8 +31,7 @@ PROTECTED = [
 def test_no_key_or_a_bad_key_is_401(service: Service, method: str, path: str) -> None:
     for headers in ({}, {"X-API-Key": "shd_0000_nope"}, {"X-API-Key": service.keys["cell"] + "x"}):
         response = service.client.request(method, path, headers=headers)
-        assert response.status_code == 401, (headers, response.text)
-        assert response.json()["error"]["code"] == "unauthorized"
+        assert_error(response, 401, "unauthorized")
         assert response.headers["www-authenticate"] == "APIKey"
 
 
@@ -48,8 +48,7 @@ def test_a_revoked_key_is_401(service: Service, photo: bytes) -> None:
 
 def test_a_key_of_the_wrong_role_is_403(service: Service, photo: bytes) -> None:
     response = service.recommend(photo, key="reviewer")
-    assert response.status_code == 403
-    assert response.json()["error"]["code"] == "forbidden"
+    assert_error(response, 403, "forbidden")
     assert service.client.get("/v1/models", headers=service.headers("cell")).status_code == 200
     assert service.recommend(photo, key="admin").status_code == 200
 

@@ -4,13 +4,13 @@ import struct
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import pytest
 from PIL import Image
 
 from flywheel.store.models import Photo, RecommendationRecord
 from tests.app.service.conftest import Artifact, Service, register, role_keys, running
+from tests.app.service.errors import assert_error
 from tests.photos import encoded
 
 MB = 1024 * 1024
@@ -36,16 +36,6 @@ def gif() -> bytes:
     buffer = io.BytesIO()
     Image.new("RGB", (32, 32), (10, 200, 30)).save(buffer, format="GIF")
     return buffer.getvalue()
-
-
-def assert_error(response: Any, status: int, code: str) -> dict[str, Any]:
-    assert response.status_code == status, response.text
-    body = response.json()
-    assert set(body) == {"error"}
-    assert body["error"]["code"] == code
-    assert isinstance(body["error"]["message"], str) and body["error"]["message"]
-    error: dict[str, Any] = body["error"]
-    return error
 
 
 @pytest.fixture

@@ -11,6 +11,7 @@ from flywheel.store import versions
 from flywheel.store.database import make_engine, session_factory, transaction
 from flywheel.store.models import RecommendationRecord
 from tests.app.service.conftest import Artifact, Service, register
+from tests.app.service.errors import assert_error
 
 FOLLOW_WINDOW_S = 5.0
 
@@ -58,8 +59,7 @@ def test_only_admins_activate(service: Service, backend: str, second_model: Arti
     register(backend, second_model)
     for key in ("cell", "reviewer"):
         response = activate(service, second_model.version, key)
-        assert response.status_code == 403
-        assert response.json()["error"]["code"] == "forbidden"
+        assert_error(response, 403, "forbidden")
     assert service.state.registry.current.version != second_model.version
 
 
@@ -83,8 +83,7 @@ def test_a_version_that_does_not_load_is_409_and_the_old_one_keeps_serving(
     }[damage]
     register(backend, bad)
     response = activate(service, version)
-    assert response.status_code == 409, response.text
-    assert response.json()["error"]["code"] == "model_rejected"
+    assert_error(response, 409, "model_rejected")
     assert service.recommend(photo).json()["model_version"] == model.version
     with service.session() as session:
         assert versions.active_version(session) == model.version

@@ -14,7 +14,8 @@ from flywheel.errors import DatabaseNotReadyError
 from flywheel.store.database import UPGRADE_HINT, upgrade
 from flywheel.store.models import Sample
 from tests.app.service.conftest import Artifact, Service, register, role_keys, running
-from tests.postgres import PostgresServer
+from tests.app.service.errors import assert_error
+from tests.postgres import PostgresServer, running_server
 
 RECOVERY_WINDOW_S = 10.0
 
@@ -40,12 +41,8 @@ def test_without_an_active_model_readyz_is_503_and_recommend_too(
 ) -> None:
     with running(backend, tmp_path, role_keys(backend)) as service:
         assert service.client.get("/healthz").status_code == 200
-        ready = service.client.get("/readyz")
-        assert ready.status_code == 503
-        assert ready.json()["error"]["code"] == "model_unavailable"
-        response = service.recommend(photo)
-        assert response.status_code == 503
-        assert response.json()["error"]["code"] == "model_unavailable"
+        assert_error(service.client.get("/readyz"), 503, "model_unavailable")
+        assert_error(service.recommend(photo), 503, "model_unavailable")
         assert service.photo_files() == []
 
 
@@ -93,12 +90,8 @@ def test_the_app_refuses_a_database_not_at_head(blank_database: str, tmp_path: P
 @pytest.fixture
 def own_postgres(postgres_binaries: Path) -> Iterator[PostgresServer]:
     """A PostgreSQL server of this test's own, to stop and start."""
-    server = PostgresServer(postgres_binaries)
-    try:
-        server.start()
+    with running_server(postgres_binaries) as server:
         yield server
-    finally:
-        server.remove()
 
 
 def test_a_database_that_goes_down_gives_503_and_the_service_recovers(
@@ -110,12 +103,9 @@ def test_a_database_that_goes_down_gives_503_and_the_service_recovers(
     with running(url, tmp_path, role_keys(url)) as service:
         assert service.client.get("/readyz").status_code == 200
         own_postgres.stop()
-        ready = service.client.get("/readyz")
-        assert ready.status_code == 503
-        assert ready.json()["error"]["code"] == "database_unavailable"
+        assert_error(service.client.get("/readyz"), 503, "database_unavailable")
         down = service.recommend(photo)
-        assert down.status_code == 503
-        assert down.json()["error"]["code"] == "database_unavailable"
+        assert_error(down, 503, "database_unavailable")
         assert down.headers["retry-after"] == "1"
         own_postgres.start()
         deadline = time.monotonic() + RECOVERY_WINDOW_S
@@ -157,9 +147,7 @@ def test_log_lines_are_json_with_a_request_id_and_no_secrets(
 
 
 def test_unknown_routes_and_methods_answer_with_the_error_body(service: Service) -> None:
-    missing = service.client.get("/v1/nothing-here")
-    assert missing.status_code == 404
-    assert missing.json()["error"]["code"] == "not_found"
+    assert_error(service.client.get("/v1/nothing-here"), 404, "not_found")
     wrong_method = service.client.get("/v1/recommend", headers=service.headers("cell"))
     assert wrong_method.status_code == 405
     assert set(wrong_method.json()["error"]) >= {"code", "message"}
