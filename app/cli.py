@@ -83,6 +83,12 @@ def _parser() -> argparse.ArgumentParser:
     defaults = TrainingConfig()
     training.add_argument("--dim", type=int, default=defaults.dim, help="hypervector dimension")
     training.add_argument("--binding", choices=BINDINGS, default=defaults.binding)
+    training.add_argument(
+        "--unknown-penalty",
+        type=float,
+        default=defaults.unknown_penalty,
+        help="score an unseen configuration pays in the joint decoding (0: each parameter alone)",
+    )
     training.add_argument("--epochs", type=int, default=defaults.epochs)
     training.add_argument("--learning-rate", type=float, default=defaults.learning_rate)
     training.add_argument(
@@ -157,6 +163,7 @@ def _train(arguments: argparse.Namespace) -> None:
     config = TrainingConfig(
         dim=arguments.dim,
         binding=arguments.binding,
+        unknown_penalty=arguments.unknown_penalty,
         learning_rate=arguments.learning_rate,
         margin=arguments.margin,
         epochs=arguments.epochs,

@@ -69,7 +69,12 @@ class ErrorPublic(BaseModel):
 class ParameterChoicePublic(BaseModel):
     value: LevelValue = Field(description="The recommended level.")
     scores: dict[str, float] = Field(description="Cosine similarity of every level.")
-    margin: float = Field(description="Best minus second-best score.")
+    margin: float = Field(
+        description=(
+            "How much the configuration's summed score would lose with another level of this "
+            "parameter."
+        )
+    )
 
 
 class RecommendFields(Strict):

@@ -148,8 +148,9 @@ def load(
             f"{name}: model {manifest['version']} was trained for profile "
             f"{manifest['profile']['name']} with other levels than profile {profile.name}"
         )
-    # A model saved before the photo offsets existed projected through zero.
-    hyper = {"image_offset": 0.0, **manifest["hyperparameters"]}
+    # A model saved before the photo offsets existed projected through zero, and one saved
+    # before the joint decoding decoded each parameter on its own.
+    hyper = {"image_offset": 0.0, "unknown_penalty": 0.0, **manifest["hyperparameters"]}
     recommender = ScanHDRecommender(profile, **hyper)
     try:
         recommender.load_state(arrays)

@@ -1,8 +1,10 @@
 """The ScanHD recommender: one shared hypervector, one associative memory per parameter.
 
 ``(e_o, e_t)`` -> :class:`~scanhd.hd.encoding.BindingEncoder` -> ``h`` -> for each parameter of
-the sensor profile, the cosine similarity to its class hypervectors -> argmax, with the scores
-and the margin between the two best classes reported.
+the sensor profile, the cosine similarity to its class hypervectors -> each parameter's argmax
+or, with an ``unknown_penalty``, the configuration of the largest summed similarity
+(:class:`~scanhd.hd.configurations.ConfigurationSet`). The scores are reported with the margin
+by which each chosen level leads.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from scanhd.errors import NotFittedError
+from scanhd.hd.configurations import DEFAULT_UNKNOWN_PENALTY, ConfigurationSet
 from scanhd.hd.encoding import (
     DEFAULT_BINDING,
     DEFAULT_IMAGE_OFFSET,
@@ -38,6 +41,9 @@ class ParameterChoice:
     value: Level
     scores: dict[str, float]
     margin: float
+    """How much the configuration's score would lose with another level of this parameter
+    (see :class:`~scanhd.hd.configurations.ConfigurationSet`); with ``unknown_penalty`` 0, the
+    best minus the second-best similarity."""
 
     def to_json(self) -> dict[str, Any]:
         return {"value": self.value, "scores": self.scores, "margin": self.margin}
@@ -72,6 +78,9 @@ class ScanHDRecommender:
             (see :class:`~scanhd.hd.memory.AssociativeMemory`).
         seed: seed of the projections and of the refinement order.
         modalities: ``both``, or ``image`` / ``text`` alone for the modality ablation.
+        unknown_penalty: what a configuration never seen in training pays in the joint
+            decoding (see :class:`~scanhd.hd.configurations.ConfigurationSet`); 0 decodes each
+            parameter on its own.
     """
 
     def __init__(
@@ -87,6 +96,7 @@ class ScanHDRecommender:
         margin: float = DEFAULT_MARGIN,
         seed: int = 0,
         modalities: Literal["both", "image", "text"] = "both",
+        unknown_penalty: float = DEFAULT_UNKNOWN_PENALTY,
     ) -> None:
         self.profile = profile
         self.dim = dim
@@ -99,6 +109,7 @@ class ScanHDRecommender:
         self.margin = margin
         self.seed = seed
         self.modalities = modalities
+        self.unknown_penalty = unknown_penalty
 
     def hyperparameters(self) -> dict[str, Any]:
         """Everything :meth:`__init__` took but the profile, JSON-ready."""
@@ -113,6 +124,7 @@ class ScanHDRecommender:
             "margin": self.margin,
             "seed": self.seed,
             "modalities": self.modalities,
+            "unknown_penalty": self.unknown_penalty,
         }
 
     def fit(
@@ -141,12 +153,17 @@ class ScanHDRecommender:
         return weights
 
     def _initialise(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> None:
+        if not self.unknown_penalty >= 0:
+            raise ValueError(f"unknown_penalty must be 0 or more, not {self.unknown_penalty!r}")
         self.encoder_ = self._encoder()
         self.encoder_.fit(image_embeddings, text_embeddings)
         self.memories_ = [
             self._memory(k, len(spec.levels)) for k, spec in enumerate(self.profile.parameters)
         ]
         self.review_thresholds_ = np.zeros(len(self.memories_), dtype=np.float32)
+        self.configurations_ = self._configuration_set().fit(
+            np.zeros((0, len(self.memories_)), dtype=np.int64)
+        )
 
     def _learn(
         self, image_embeddings: FloatArray, text_embeddings: FloatArray, targets: IntArray
@@ -157,6 +174,7 @@ class ScanHDRecommender:
         weights = np.stack(
             [m.partial_fit(hypervectors, targets[:, k]) for k, m in enumerate(self.memories_)], 1
         )
+        self.configurations_.partial_fit(targets)
         return hypervectors, weights
 
     def unlearn(
@@ -172,6 +190,7 @@ class ScanHDRecommender:
         targets = self._check_targets(targets, hypervectors)
         for k, memory in enumerate(self.memories_):
             memory.unlearn(hypervectors, targets[:, k], weights[:, k])
+        self.configurations_.unlearn(targets)
         self._stack()
 
     def encode(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> FloatArray:
@@ -195,7 +214,16 @@ class ScanHDRecommender:
 
     def predict(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> IntArray:
         """Level indices ``(n, P)``."""
-        return predictions_of(self.scores(image_embeddings, text_embeddings))
+        return self.decode(self.scores(image_embeddings, text_embeddings))
+
+    def decode(self, scores: list[FloatArray]) -> IntArray:
+        """The configuration chosen from per-parameter scores: P x ``(n, k_p)`` -> ``(n, P)``."""
+        return self.decide(scores)[0]
+
+    def decide(self, scores: list[FloatArray]) -> tuple[IntArray, FloatArray]:
+        """Chosen levels ``(n, P)`` and the margin of each choice ``(n, P)``."""
+        self._check_fitted()
+        return self.configurations_.decode(scores)
 
     def calibrate(
         self,
@@ -210,11 +238,11 @@ class ScanHDRecommender:
         predictions are right at least ``precision`` of the time; an answer below it on any
         parameter is flagged for review.
         """
-        scores = self.scores(image_embeddings, text_embeddings)
+        chosen, margins = self.decide(self.scores(image_embeddings, text_embeddings))
         targets = np.asarray(targets, dtype=np.int64)
         thresholds = [
-            margin_threshold(margins_of(block), block.argmax(1) == targets[:, k], precision)
-            for k, block in enumerate(scores)
+            margin_threshold(margins[:, k], chosen[:, k] == targets[:, k], precision)
+            for k in range(chosen.shape[1])
         ]
         self.review_thresholds_ = np.asarray(thresholds, dtype=np.float32)
         return self.review_thresholds_
@@ -222,16 +250,16 @@ class ScanHDRecommender:
     def recommend_from_scores(self, scores: list[FloatArray]) -> list[Recommendation]:
         """Turn per-parameter score blocks into :class:`Recommendation` objects."""
         results = []
-        margins = [margins_of(block) for block in scores]
+        chosen, margins = self.decide(scores)
         for row in range(scores[0].shape[0]):
             choices = {}
             review = False
             for k, spec in enumerate(self.profile.parameters):
                 values = scores[k][row]
-                margin = float(margins[k][row])
+                margin = float(margins[row, k])
                 review = review or margin < float(self.review_thresholds_[k])
                 choices[spec.name] = ParameterChoice(
-                    value=spec.levels[int(values.argmax())],
+                    value=spec.levels[int(chosen[row, k])],
                     scores={
                         key: round(float(v), 6) for key, v in zip(spec.keys, values, strict=True)
                     },
@@ -253,6 +281,8 @@ class ScanHDRecommender:
         for spec, memory in zip(self.profile.parameters, self.memories_, strict=True):
             arrays[f"memory.{spec.name}"] = memory.prototypes_
         arrays["review_thresholds"] = self.review_thresholds_
+        for name, value in self.configurations_.state().items():
+            arrays[f"configurations.{name}"] = value
         return arrays
 
     def load_state(self, arrays: dict[str, np.ndarray]) -> ScanHDRecommender:
@@ -275,6 +305,19 @@ class ScanHDRecommender:
             memory.prototypes_ = prototypes
             self.memories_.append(memory)
         self.review_thresholds_ = arrays["review_thresholds"].astype(np.float32)
+        self.configurations_ = self._configuration_set()
+        saved = {
+            key.removeprefix("configurations."): v
+            for key, v in arrays.items()
+            if key.startswith("configurations.")
+        }
+        if saved:
+            self.configurations_.load_state(saved)
+        elif self.unknown_penalty == 0:
+            # A model saved before the joint decoding decodes each parameter on its own.
+            self.configurations_.fit(np.zeros((0, len(self.memories_)), dtype=np.int64))
+        else:
+            raise ValueError("no configurations saved for the joint decoding")
         self._stack()
         return self
 
@@ -287,6 +330,9 @@ class ScanHDRecommender:
             self.unimodal_share,
             self.image_offset,
         )
+
+    def _configuration_set(self) -> ConfigurationSet:
+        return ConfigurationSet(len(self.profile.parameters), self.unknown_penalty)
 
     def _memory(self, index: int, n_classes: int) -> AssociativeMemory:
         return AssociativeMemory(
@@ -323,12 +369,6 @@ class ScanHDRecommender:
 def predictions_of(scores: list[FloatArray]) -> IntArray:
     """Argmax level per parameter: P x ``(n, k_p)`` -> ``(n, P)``."""
     return np.stack([block.argmax(axis=1) for block in scores], axis=1).astype(np.int64)
-
-
-def margins_of(block: FloatArray) -> FloatArray:
-    """Best minus second-best score per row: ``(n, k)`` -> ``(n,)``."""
-    ordered = np.sort(block, axis=1)
-    return (ordered[:, -1] - ordered[:, -2]).astype(np.float32)
 
 
 def margin_threshold(margins: FloatArray, correct: NDArray[np.bool_], precision: float) -> float:

@@ -14,6 +14,7 @@ from scanhd.dataset import MANIFEST, Dataset
 from scanhd.encoders.base import Encoder, FloatArray
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.errors import DatasetError, ImageError
+from scanhd.hd.configurations import DEFAULT_UNKNOWN_PENALTY
 from scanhd.hd.encoding import (
     DEFAULT_BINDING,
     DEFAULT_IMAGE_OFFSET,
@@ -40,6 +41,7 @@ class TrainingConfig:
     batch_size: int = 16
     margin: float = DEFAULT_MARGIN
     seed: int = 0
+    unknown_penalty: float = DEFAULT_UNKNOWN_PENALTY
     validation_share: float = 0.1
     review_precision: float = DEFAULT_REVIEW_PRECISION
 
@@ -59,6 +61,7 @@ class TrainingConfig:
             batch_size=self.batch_size,
             margin=self.margin,
             seed=self.seed,
+            unknown_penalty=self.unknown_penalty,
         )
 
 

@@ -41,6 +41,7 @@ CHOICES: dict[str, dict[str, float]] = {
     "margin 0.1": {"margin": 0.1},
     "no unimodal dimensions": {"unimodal_share": 0.0},
     "no photo offsets": {"image_offset": 0.0},
+    "independent decoding": {"unknown_penalty": 0.0},
 }
 """Alternatives to defaults of :class:`~scanhd.training.TrainingConfig`, each changing one of
 them; the report sets them beside the default on the same validation keys."""

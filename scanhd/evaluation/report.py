@@ -107,7 +107,10 @@ def markdown(report: dict[str, Any], profile: SensorProfile, plots: Sequence[str
         "satisfy. The refinement also pushes away every rival within the margin, not only the "
         "strongest. The photo's sign projection goes through random thresholds (scale 0.5), "
         "which pins part of its dimensions and weighs the photo a little less against the "
-        "instruction.",
+        "instruction. The configuration is decoded jointly (the one of the largest summed "
+        "similarity, one that training has not shown paying 0.03), so that evidence on one "
+        "parameter settles another that depends on the same surface or detail: that lifts "
+        "all-five Exact most.",
         "",
         *_choice_table(report["choices"]),
         "",

@@ -133,7 +133,7 @@ def test_reviewed_corrections_retrain_the_memories(
         while job["status"] == "running" and time.monotonic() < deadline:
             time.sleep(0.5)
             job = client.get(f"/v1/models/retrain/{job['id']}", headers=as_admin).json()
-        assert job["status"] == "promoted", job
+        assert job["status"] == "promoted", job["report"]
         holdout = job["report"]["holdout"]
         assert holdout["candidate"] >= holdout["parent"] - 0.5
         assert job["kind"] == "incremental"

@@ -1,3 +1,4 @@
+import json
 import zipfile
 from pathlib import Path
 
@@ -113,3 +114,33 @@ def test_save_is_atomic(
     with pytest.raises(OSError, match="disk full"):
         artifact.save(target, model, manifest)
     assert list(tmp_path.iterdir()) == []
+
+
+def rewrite(source: Path, target: Path, unknown_penalty: float | None) -> None:
+    """Copy an artifact without its configurations, the penalty set or (None) absent."""
+    with zipfile.ZipFile(source) as archive, zipfile.ZipFile(target, "w") as copy:
+        manifest = json.loads(archive.read("manifest.json"))
+        manifest["hyperparameters"].pop("unknown_penalty")
+        if unknown_penalty is not None:
+            manifest["hyperparameters"]["unknown_penalty"] = unknown_penalty
+        kept = [name for name in manifest["arrays"] if not name.startswith("configurations.")]
+        manifest["arrays"] = {name: manifest["arrays"][name] for name in kept}
+        copy.writestr("manifest.json", json.dumps(manifest))
+        for name in kept:
+            copy.writestr(f"{name}.npy", archive.read(f"{name}.npy"))
+
+
+def test_a_model_saved_before_joint_decoding_loads_with_independent_decoding(
+    saved: tuple[Path, ScanHDRecommender], tmp_path: Path, test_set: Embeddings
+) -> None:
+    path, model = saved
+    rewrite(path, tmp_path / "older.scanhd", None)
+    loaded = artifact.load(tmp_path / "older.scanhd").recommender
+    assert loaded.unknown_penalty == 0
+    scores = model.scores(test_set.images, test_set.texts)
+    expected = np.stack([block.argmax(axis=1) for block in scores], axis=1)
+    assert np.array_equal(loaded.predict(test_set.images, test_set.texts), expected)
+    # Joint decoding without the configurations it decodes over is refused, not guessed.
+    rewrite(path, tmp_path / "broken.scanhd", 0.05)
+    with pytest.raises(ArtifactError, match="no configurations"):
+        artifact.load(tmp_path / "broken.scanhd")

@@ -2,11 +2,12 @@ import numpy as np
 import pytest
 
 from scanhd.errors import NotFittedError
+from scanhd.hd.configurations import DEFAULT_UNKNOWN_PENALTY
 from scanhd.hd.encoding import BINDINGS, DEFAULT_IMAGE_OFFSET
 from scanhd.profile import SensorProfile
 from scanhd.recommender import ScanHDRecommender, margin_threshold
 
-from .conftest import Embeddings
+from .conftest import Embeddings, make_embeddings
 
 
 @pytest.fixture(scope="module")
@@ -59,20 +60,70 @@ def test_modality_ablation_loses_what_the_other_modality_carries(
 
 
 def test_recommendation_json_has_scores_margin_and_value(
-    fitted: ScanHDRecommender, profile: SensorProfile, test_set: Embeddings
+    profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
 ) -> None:
-    [recommendation] = fitted.recommend(test_set.images[:1], test_set.texts[:1])
+    joint = ScanHDRecommender(profile, dim=2048, epochs=3)
+    joint.fit(train_set.images, train_set.texts, train_set.targets)
+    [recommendation] = joint.recommend(test_set.images[:1], test_set.texts[:1])
+    [chosen] = joint.predict(test_set.images[:1], test_set.texts[:1])
     document = recommendation.to_json("v1")
     assert document["model_version"] == "v1"
     assert list(document["parameters"]) == list(profile.names)
-    for name, choice in document["parameters"].items():
+    for k, (name, choice) in enumerate(document["parameters"].items()):
         spec = profile.spec(name)
         assert list(choice["scores"]) == list(spec.keys)
+        assert choice["value"] == spec.levels[chosen[k]]
+        assert choice["margin"] >= 0
+    assert isinstance(document["parameters"]["sampling_frequency"]["value"], int)
+
+
+def test_independent_decoding_reports_each_argmax_and_its_lead(
+    profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
+) -> None:
+    model = ScanHDRecommender(profile, dim=2048, epochs=3, unknown_penalty=0.0)
+    model.fit(train_set.images, train_set.texts, train_set.targets)
+    [recommendation] = model.recommend(test_set.images[:1], test_set.texts[:1])
+    for choice in recommendation.to_json("v1")["parameters"].values():
         best = max(choice["scores"], key=choice["scores"].get)
         assert str(choice["value"]) == best
         ordered = sorted(choice["scores"].values())
         assert choice["margin"] == pytest.approx(ordered[-1] - ordered[-2], abs=1e-5)
-    assert isinstance(document["parameters"]["sampling_frequency"]["value"], int)
+
+
+def test_the_penalty_keeps_answers_to_learned_configurations(
+    profile: SensorProfile, train_set: Embeddings
+) -> None:
+    # The fixtures' labels come from 36 cluster pairs: 36 of the 243 configurations. On noisy
+    # queries each parameter's own argmax strays outside them; an infinite penalty never does,
+    # and the default one strays less often than no penalty.
+    noisy = make_embeddings(600, seed=5, noise=1.5)
+    learned = {tuple(row) for row in train_set.targets}
+    unknown, scores = [], []
+    for penalty in (0.0, DEFAULT_UNKNOWN_PENALTY, float("inf")):
+        model = ScanHDRecommender(profile, dim=2048, epochs=3, unknown_penalty=penalty)
+        model.fit(train_set.images, train_set.texts, train_set.targets)
+        answers = model.predict(noisy.images, noisy.texts)
+        unknown.append(np.mean([tuple(row) not in learned for row in answers]))
+        scores.append(model.scores(noisy.images, noisy.texts))
+    assert unknown[0] > unknown[1] > unknown[2] == 0
+    # The scores are the same; only the decision differs.
+    for a, b in zip(scores[0], scores[2], strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-6)
+
+
+def test_unlearning_a_correction_forgets_its_configuration(
+    profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
+) -> None:
+    model = ScanHDRecommender(profile, dim=2048, epochs=2).fit(
+        train_set.images, train_set.texts, train_set.targets
+    )
+    new = np.array([[2, 2, 2, 2, 0]], dtype=np.int64)
+    assert tuple(new[0]) not in {tuple(row) for row in train_set.targets}
+    images, texts = test_set.images[:1], test_set.texts[:1]
+    weights = model.partial_fit(images, texts, new)
+    assert tuple(new[0]) in {tuple(row) for row in model.configurations_.configurations_}
+    model.unlearn(images, texts, new, weights)
+    assert tuple(new[0]) not in {tuple(row) for row in model.configurations_.configurations_}
 
 
 def test_stacked_scores_equal_each_memorys_cosine(
@@ -84,11 +135,11 @@ def test_stacked_scores_equal_each_memorys_cosine(
         np.testing.assert_allclose(block, memory.scores(hypervectors), atol=1e-5)
 
 
-def test_calibrated_review_flags_uncertain_answers(
-    profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
-) -> None:
+def test_calibrated_review_flags_uncertain_answers(profile: SensorProfile) -> None:
+    # A noisier world than the fixtures', where the joint decoding still makes mistakes.
+    train_set, test_set = make_embeddings(100, seed=1, noise=1.0), make_embeddings(500, 2, 1.0)
     noisy = ScanHDRecommender(profile, dim=2048, epochs=2).fit(
-        train_set.images[:100], train_set.texts[:100], train_set.targets[:100]
+        train_set.images, train_set.texts, train_set.targets
     )
     thresholds = noisy.calibrate(test_set.images, test_set.texts, test_set.targets, 0.99)
     assert thresholds.shape == (5,)
