@@ -81,7 +81,8 @@ class ConfigurationSet:
         configuration scores its levels' summed similarity, less ``unknown_penalty`` when
         training has not shown it. The best unknown configuration is each parameter's own
         argmax, so only that one competes with the known ones. A parameter's margin is how much
-        the score loses when that parameter takes another level.
+        the score loses when that parameter takes another level. With nothing learned yet,
+        every configuration is unknown alike and each parameter is decoded on its own.
         """
         self._check_fitted()
         if len(scores) != self.n_parameters:
@@ -91,7 +92,8 @@ class ConfigurationSet:
         own = np.stack([block.argmax(axis=1) for block in scores], 1).astype(np.int64)
         own_total = sum(block[rows, own[:, k]] for k, block in enumerate(scores))
         known = self._codes(self.configurations_, widths)
-        own_score = own_total - self._penalty(own, known, widths)
+        penalty = self.unknown_penalty if len(known) else 0.0
+        own_score = own_total - self._penalty(own, known, widths, penalty)
         totals = np.zeros((len(rows), len(known)), dtype=np.float32)
         for k, block in enumerate(scores):
             totals += block[:, self.configurations_[:, k]]
@@ -115,7 +117,7 @@ class ConfigurationSet:
                 own_total
                 - block[rows, own[:, k]]
                 + others.max(axis=1)
-                - self._penalty(rival_config, known, widths)
+                - self._penalty(rival_config, known, widths, penalty)
             )
             if len(known):
                 differs = self.configurations_[None, :, k] != chosen[:, k][:, None]
@@ -123,9 +125,11 @@ class ConfigurationSet:
             margins[:, k] = chosen_score - rival
         return chosen, margins
 
-    def _penalty(self, configurations: IntArray, known: IntArray, widths: list[int]) -> FloatArray:
+    def _penalty(
+        self, configurations: IntArray, known: IntArray, widths: list[int], penalty: float
+    ) -> FloatArray:
         unknown = ~np.isin(self._codes(configurations, widths), known)
-        return np.where(unknown, np.float32(self.unknown_penalty), np.float32(0))
+        return np.where(unknown, np.float32(penalty), np.float32(0))
 
     @staticmethod
     def _codes(configurations: IntArray, widths: list[int]) -> IntArray:

@@ -62,8 +62,9 @@ def test_an_infinite_penalty_answers_known_configurations_only() -> None:
     np.testing.assert_allclose(margins, [[0.75, 0.75]], atol=1e-6)
 
 
-def test_nothing_learned_decodes_each_parameter_on_its_own() -> None:
-    empty = ConfigurationSet(2).fit(np.zeros((0, 2), dtype=np.int64))
+@pytest.mark.parametrize("penalty", [0.03, float("inf")])
+def test_nothing_learned_decodes_each_parameter_on_its_own(penalty: float) -> None:
+    empty = ConfigurationSet(2, penalty).fit(np.zeros((0, 2), dtype=np.int64))
     chosen, margins = empty.decode(SCORES)
     assert chosen.tolist() == [[0, 2]]
     np.testing.assert_allclose(margins, [[0.05, 0.8]], atol=1e-6)
