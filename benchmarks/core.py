@@ -29,7 +29,11 @@ from scanhd.training import TrainingConfig, embed_dataset, train
 
 
 def bench_inference(image_dim: int, text_dim: int, dim: int) -> float:
-    """Returns the single-query latency in ms."""
+    """Returns the single-query latency in ms: scores and the joint decoding of the answer.
+
+    Random labels make every one of the 243 configurations known, the joint decoding's worst
+    case.
+    """
     profile = load_profile()
     rng = np.random.default_rng(0)
     images = rng.normal(size=(2048, image_dim)).astype(np.float32)
@@ -38,20 +42,25 @@ def bench_inference(image_dim: int, text_dim: int, dim: int) -> float:
     recommender = ScanHDRecommender(profile, dim=dim, epochs=0)
     recommender.partial_fit(images, texts, targets)
     for _ in range(50):
-        recommender.scores(images[:1], texts[:1])
+        recommender.decide(recommender.scores(images[:1], texts[:1]))
     samples = []
     for i in range(2000):
         start = time.perf_counter()
-        recommender.scores(images[i % 2048 : i % 2048 + 1], texts[i % 2048 : i % 2048 + 1])
+        query = slice(i % 2048, i % 2048 + 1)
+        recommender.decide(recommender.scores(images[query], texts[query]))
         samples.append(time.perf_counter() - start)
     single_ms, p99_ms = percentiles_ms(samples, (50, 99))
     start = time.perf_counter()
     rounds = 5
     for _ in range(rounds):
         for begin in range(0, 2048, 512):
-            recommender.scores(images[begin : begin + 512], texts[begin : begin + 512])
+            block = slice(begin, begin + 512)
+            recommender.decide(recommender.scores(images[block], texts[block]))
     throughput = rounds * 2048 / (time.perf_counter() - start)
-    section(f"hypervector inference (D={dim}, d_o={image_dim}, d_t={text_dim}, 5 memories)")
+    section(
+        f"hypervector inference (D={dim}, d_o={image_dim}, d_t={text_dim}, 5 memories, "
+        "joint decoding)"
+    )
     row("single query, median", single_ms, "ms", at_most(1))
     row("single query, p99", p99_ms, "ms")
     row("batched (512 per call)", throughput, "queries/s", at_least(5000))
