@@ -161,9 +161,7 @@ class ScanHDRecommender:
             self._memory(k, len(spec.levels)) for k, spec in enumerate(self.profile.parameters)
         ]
         self.review_thresholds_ = np.zeros(len(self.memories_), dtype=np.float32)
-        self.configurations_ = self._configuration_set().fit(
-            np.zeros((0, len(self.memories_)), dtype=np.int64)
-        )
+        self.configurations_ = self._configuration_set()
 
     def _learn(
         self, image_embeddings: FloatArray, text_embeddings: FloatArray, targets: IntArray
@@ -313,10 +311,9 @@ class ScanHDRecommender:
         }
         if saved:
             self.configurations_.load_state(saved)
-        elif self.unknown_penalty == 0:
-            # A model saved before the joint decoding decodes each parameter on its own.
-            self.configurations_.fit(np.zeros((0, len(self.memories_)), dtype=np.int64))
-        else:
+        elif self.unknown_penalty != 0:
+            # A model saved before the joint decoding knows no configurations: it can only
+            # decode each parameter on its own, as it was trained to.
             raise ValueError("no configurations saved for the joint decoding")
         self._stack()
         return self
@@ -332,7 +329,9 @@ class ScanHDRecommender:
         )
 
     def _configuration_set(self) -> ConfigurationSet:
-        return ConfigurationSet(len(self.profile.parameters), self.unknown_penalty)
+        """An empty set of known configurations with this model's penalty."""
+        empty = np.zeros((0, len(self.profile.parameters)), dtype=np.int64)
+        return ConfigurationSet(len(self.profile.parameters), self.unknown_penalty).fit(empty)
 
     def _memory(self, index: int, n_classes: int) -> AssociativeMemory:
         return AssociativeMemory(
@@ -364,11 +363,6 @@ class ScanHDRecommender:
         if targets.shape != expected:
             raise ValueError(f"targets must have shape {expected}, got {targets.shape}")
         return targets
-
-
-def predictions_of(scores: list[FloatArray]) -> IntArray:
-    """Argmax level per parameter: P x ``(n, k_p)`` -> ``(n, P)``."""
-    return np.stack([block.argmax(axis=1) for block in scores], axis=1).astype(np.int64)
 
 
 def margin_threshold(margins: FloatArray, correct: NDArray[np.bool_], precision: float) -> float:

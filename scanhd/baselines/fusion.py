@@ -8,7 +8,8 @@ from scanhd.baselines.base import Features, Heads, check_fitted
 from scanhd.baselines.embedding import EmbeddingClassifier
 from scanhd.baselines.mlp import MLPHeads
 from scanhd.baselines.unimodal import ObservationOnly, TextLogisticRegression
-from scanhd.recommender import IntArray, predictions_of
+from scanhd.hd.configurations import predictions_of
+from scanhd.recommender import IntArray
 
 
 class EarlyFusion(EmbeddingClassifier):

@@ -89,7 +89,7 @@ class ConfigurationSet:
             raise ValueError(f"expected {self.n_parameters} score blocks, got {len(scores)}")
         widths = [block.shape[1] for block in scores]
         rows = np.arange(scores[0].shape[0])
-        own = np.stack([block.argmax(axis=1) for block in scores], 1).astype(np.int64)
+        own = predictions_of(scores)
         own_total = sum(block[rows, own[:, k]] for k, block in enumerate(scores))
         known = self._codes(self.configurations_, widths)
         penalty = self.unknown_penalty if len(known) else 0.0
@@ -179,3 +179,8 @@ class ConfigurationSet:
     def _check_fitted(self) -> None:
         if not hasattr(self, "configurations_"):
             raise NotFittedError("the configuration set is not trained; call fit() first")
+
+
+def predictions_of(scores: list[FloatArray]) -> IntArray:
+    """Argmax level per parameter: P x ``(n, k_p)`` -> ``(n, P)``."""
+    return np.stack([block.argmax(axis=1) for block in scores], axis=1).astype(np.int64)
