@@ -89,6 +89,12 @@ def _parser() -> argparse.ArgumentParser:
         default=defaults.unknown_penalty,
         help="score an unseen configuration pays in the joint decoding (0: each parameter alone)",
     )
+    training.add_argument(
+        "--readouts",
+        choices=("by_driver", "whole"),
+        default=defaults.readouts,
+        help="read each memory from the segments its profile's driven_by names, or from all",
+    )
     training.add_argument("--epochs", type=int, default=defaults.epochs)
     training.add_argument("--learning-rate", type=float, default=defaults.learning_rate)
     training.add_argument(
@@ -164,6 +170,7 @@ def _train(arguments: argparse.Namespace) -> None:
         dim=arguments.dim,
         binding=arguments.binding,
         unknown_penalty=arguments.unknown_penalty,
+        readouts=arguments.readouts,
         learning_rate=arguments.learning_rate,
         margin=arguments.margin,
         epochs=arguments.epochs,

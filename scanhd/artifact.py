@@ -148,9 +148,15 @@ def load(
             f"{name}: model {manifest['version']} was trained for profile "
             f"{manifest['profile']['name']} with other levels than profile {profile.name}"
         )
-    # A model saved before the photo offsets existed projected through zero, and one saved
-    # before the joint decoding decoded each parameter on its own.
-    hyper = {"image_offset": 0.0, "unknown_penalty": 0.0, **manifest["hyperparameters"]}
+    # A model saved before the photo offsets existed projected through zero, one saved before
+    # the joint decoding decoded each parameter on its own, and one saved before the readouts
+    # read every memory from the whole hypervector.
+    hyper = {
+        "image_offset": 0.0,
+        "unknown_penalty": 0.0,
+        "readouts": "whole",
+        **manifest["hyperparameters"],
+    }
     recommender = ScanHDRecommender(profile, **hyper)
     try:
         recommender.load_state(arrays)

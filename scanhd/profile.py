@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from scanhd.errors import InvalidConfigurationError, ProfileError
 
@@ -21,6 +21,9 @@ Level = int | str
 """One discrete level of a parameter: a number (Hz, us, a gain step) or a name."""
 
 DEFAULT_PROFILE = "keyence-ljx8200"
+
+Driver = Literal["instruction", "observation", "both"]
+DRIVERS: tuple[Driver, ...] = ("instruction", "observation", "both")
 
 
 @dataclass(frozen=True)
@@ -33,6 +36,9 @@ class ParameterSpec:
     levels: tuple[Level, ...]
     win1: bool
     """Whether a prediction one level off counts as near-correct (Win@1) for this parameter."""
+    driven_by: Driver = "both"
+    """What mainly decides the parameter: the ``instruction``, the ``observation`` (the photo),
+    or ``both`` together; the recommender reads its memory from the matching segments."""
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -212,6 +218,9 @@ def _parse_parameter(reader: _Reader, raw: object, where: str) -> ParameterSpec:
     win1 = item.get("win1", True)
     if not isinstance(win1, bool):
         raise ProfileError(reader.source, f"{where}.win1", "must be true or false")
+    driven_by = item.get("driven_by", "both")
+    if driven_by not in DRIVERS:
+        raise ProfileError(reader.source, f"{where}.driven_by", f"must be one of {list(DRIVERS)}")
     name = reader.string(item, "name", where=where)
     return ParameterSpec(
         name=name,
@@ -219,6 +228,7 @@ def _parse_parameter(reader: _Reader, raw: object, where: str) -> ParameterSpec:
         unit=unit,
         levels=tuple(levels),
         win1=win1,
+        driven_by=driven_by,
     )
 
 

@@ -1,7 +1,9 @@
 """The ScanHD recommender: one shared hypervector, one associative memory per parameter.
 
 ``(e_o, e_t)`` -> :class:`~scanhd.hd.encoding.BindingEncoder` -> ``h`` -> for each parameter of
-the sensor profile, the cosine similarity to its class hypervectors -> each parameter's argmax
+the sensor profile, the cosine similarity to its class hypervectors, read from the segments of
+``h`` that decide it (:mod:`scanhd.hd.readout`, by the profile's ``driven_by``) -> each
+parameter's argmax
 or, with an ``unknown_penalty``, the configuration of the largest summed similarity
 (:class:`~scanhd.hd.configurations.ConfigurationSet`). The scores are reported with the margin
 by which each chosen level leads.
@@ -26,9 +28,18 @@ from scanhd.hd.encoding import (
 )
 from scanhd.hd.memory import DEFAULT_MARGIN, AssociativeMemory
 from scanhd.hd.ops import FloatArray
-from scanhd.profile import Level, SensorProfile
+from scanhd.hd.readout import READOUTS, Readout, ReadoutMemory
+from scanhd.profile import Driver, Level, SensorProfile
 
 IntArray = NDArray[np.int64]
+
+Readouts = Literal["by_driver", "whole"]
+READOUT_OF_DRIVER: dict[Driver, Readout] = {
+    "instruction": "instruction",
+    "observation": "observation",
+    "both": "whole",
+}
+"""The readout of a parameter by what its profile says drives it."""
 
 DEFAULT_REVIEW_PRECISION = 0.98
 """Calibration target: predictions whose margin clears the threshold are right this often."""
@@ -81,6 +92,9 @@ class ScanHDRecommender:
         unknown_penalty: what a configuration never seen in training pays in the joint
             decoding (see :class:`~scanhd.hd.configurations.ConfigurationSet`); 0 decodes each
             parameter on its own.
+        readouts: ``by_driver`` reads each parameter's memory from the segments its profile's
+            ``driven_by`` names (:data:`READOUT_OF_DRIVER`); ``whole`` reads every memory from
+            the whole hypervector.
     """
 
     def __init__(
@@ -97,6 +111,7 @@ class ScanHDRecommender:
         seed: int = 0,
         modalities: Literal["both", "image", "text"] = "both",
         unknown_penalty: float = DEFAULT_UNKNOWN_PENALTY,
+        readouts: Readouts = "by_driver",
     ) -> None:
         self.profile = profile
         self.dim = dim
@@ -110,6 +125,7 @@ class ScanHDRecommender:
         self.seed = seed
         self.modalities = modalities
         self.unknown_penalty = unknown_penalty
+        self.readouts = readouts
 
     def hyperparameters(self) -> dict[str, Any]:
         """Everything :meth:`__init__` took but the profile, JSON-ready."""
@@ -125,6 +141,7 @@ class ScanHDRecommender:
             "seed": self.seed,
             "modalities": self.modalities,
             "unknown_penalty": self.unknown_penalty,
+            "readouts": self.readouts,
         }
 
     def fit(
@@ -144,7 +161,9 @@ class ScanHDRecommender:
         """Single adaptive pass over new samples, keeping what was learned before.
 
         On an unfitted model the standardisation is learned from these samples first.
-        Returns the recorded update weights ``(n, P)`` (see :meth:`AssociativeMemory.partial_fit`).
+        Returns the recorded update weights ``(n, W)``, one column per view of every memory in
+        profile order (``W = P`` when every parameter reads the whole hypervector; see
+        :meth:`~scanhd.hd.readout.ReadoutMemory.partial_fit`).
         """
         if not hasattr(self, "memories_"):
             self._initialise(image_embeddings, text_embeddings)
@@ -155,11 +174,11 @@ class ScanHDRecommender:
     def _initialise(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> None:
         if not self.unknown_penalty >= 0:
             raise ValueError(f"unknown_penalty must be 0 or more, not {self.unknown_penalty!r}")
+        if self.readouts not in ("by_driver", "whole"):
+            raise ValueError(f"readouts must be by_driver or whole, not {self.readouts!r}")
         self.encoder_ = self._encoder()
         self.encoder_.fit(image_embeddings, text_embeddings)
-        self.memories_ = [
-            self._memory(k, len(spec.levels)) for k, spec in enumerate(self.profile.parameters)
-        ]
+        self.memories_ = self._memories()
         self.review_thresholds_ = np.zeros(len(self.memories_), dtype=np.float32)
         self.configurations_ = self._configuration_set()
 
@@ -169,7 +188,7 @@ class ScanHDRecommender:
         """The single adaptive pass shared by fit and partial_fit: -> (hypervectors, weights)."""
         hypervectors = self.encoder_.transform(image_embeddings, text_embeddings)
         targets = self._check_targets(targets, hypervectors)
-        weights = np.stack(
+        weights = np.concatenate(
             [m.partial_fit(hypervectors, targets[:, k]) for k, m in enumerate(self.memories_)], 1
         )
         self.configurations_.partial_fit(targets)
@@ -186,8 +205,13 @@ class ScanHDRecommender:
         self._check_fitted()
         hypervectors = self.encoder_.transform(image_embeddings, text_embeddings)
         targets = self._check_targets(targets, hypervectors)
+        weights = np.asarray(weights, dtype=np.float32)
+        widths = [memory.n_views for memory in self.memories_]
+        if weights.shape != (len(targets), sum(widths)):
+            raise ValueError(f"weights must have shape {(len(targets), sum(widths))}")
+        ends = np.cumsum(widths)
         for k, memory in enumerate(self.memories_):
-            memory.unlearn(hypervectors, targets[:, k], weights[:, k])
+            memory.unlearn(hypervectors, targets[:, k], weights[:, ends[k] - widths[k] : ends[k]])
         self.configurations_.unlearn(targets)
         self._stack()
 
@@ -199,11 +223,11 @@ class ScanHDRecommender:
     def scores_from_hypervectors(self, hypervectors: FloatArray) -> list[FloatArray]:
         """Per parameter, the cosine similarity to each level: ``(n, D)`` -> P x ``(n, k_p)``.
 
-        Bipolar queries all have norm ``sqrt(D)``, so one matrix product against the stacked,
-        pre-normalised class hypervectors of all memories gives every score at once.
+        One matrix product against the stacked query matrices of all memories gives every
+        score at once (see :meth:`~scanhd.hd.readout.ReadoutMemory.query_matrix`).
         """
         self._check_fitted()
-        stacked = (hypervectors @ self._stacked.T) / np.float32(np.sqrt(hypervectors.shape[1]))
+        stacked = hypervectors @ self._stacked.T
         return [stacked[:, part] for part in self._parts]
 
     def scores(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> list[FloatArray]:
@@ -278,6 +302,7 @@ class ScanHDRecommender:
         arrays = {f"encoder.{name}": value for name, value in self.encoder_.state().items()}
         for spec, memory in zip(self.profile.parameters, self.memories_, strict=True):
             arrays[f"memory.{spec.name}"] = memory.prototypes_
+        arrays["readouts"] = self._readout_codes()
         arrays["review_thresholds"] = self.review_thresholds_
         for name, value in self.configurations_.state().items():
             arrays[f"configurations.{name}"] = value
@@ -293,15 +318,20 @@ class ScanHDRecommender:
                 if key.startswith("encoder.")
             }
         )
-        self.memories_ = []
-        for k, spec in enumerate(self.profile.parameters):
-            memory = self._memory(k, len(spec.levels))
+        self.memories_ = self._memories()
+        # The profile says how each memory is read; a model trained while it said otherwise
+        # (or saved before the readouts, when every memory read everything) would be misread.
+        saved_readouts = arrays.get("readouts", np.zeros(len(self.memories_), dtype=np.int64))
+        if not np.array_equal(saved_readouts, self._readout_codes()):
+            raise ValueError(
+                f"the model reads its memories as {self._readout_names(saved_readouts)}, "
+                f"not as {self._readout_names(self._readout_codes())}"
+            )
+        for spec, memory in zip(self.profile.parameters, self.memories_, strict=True):
             prototypes = arrays[f"memory.{spec.name}"].astype(np.float32)
             if prototypes.shape != (len(spec.levels), self.dim):
                 raise ValueError(f"memory.{spec.name} has shape {prototypes.shape}")
-            memory.classes_ = np.arange(len(spec.levels), dtype=np.int64)
-            memory.prototypes_ = prototypes
-            self.memories_.append(memory)
+            memory.load_prototypes(prototypes)
         self.review_thresholds_ = arrays["review_thresholds"].astype(np.float32)
         self.configurations_ = self._configuration_set()
         saved = {
@@ -333,21 +363,37 @@ class ScanHDRecommender:
         empty = np.zeros((0, len(self.profile.parameters)), dtype=np.int64)
         return ConfigurationSet(len(self.profile.parameters), self.unknown_penalty).fit(empty)
 
-    def _memory(self, index: int, n_classes: int) -> AssociativeMemory:
-        return AssociativeMemory(
-            n_classes,
-            learning_rate=self.learning_rate,
-            epochs=self.epochs,
-            batch_size=self.batch_size,
-            margin=self.margin,
-            seed=self.seed + index,
-        )
+    def _memories(self) -> list[ReadoutMemory]:
+        """One untrained memory per parameter, on the fitted encoder's segments."""
+        segments = self.encoder_.segments()
+        return [
+            ReadoutMemory(
+                AssociativeMemory(
+                    len(spec.levels),
+                    learning_rate=self.learning_rate,
+                    epochs=self.epochs,
+                    batch_size=self.batch_size,
+                    margin=self.margin,
+                    seed=self.seed + k,
+                ),
+                segments,
+                READOUT_OF_DRIVER[spec.driven_by] if self.readouts == "by_driver" else "whole",
+            )
+            for k, spec in enumerate(self.profile.parameters)
+        ]
+
+    def _readout_codes(self) -> IntArray:
+        """Each memory's readout as its index in :data:`~scanhd.hd.readout.READOUTS` ``(P,)``."""
+        return np.array([READOUTS.index(m.readout) for m in self.memories_], dtype=np.int64)
+
+    def _readout_names(self, codes: IntArray) -> dict[str, str]:
+        names = [READOUTS[int(code)] if 0 <= code < len(READOUTS) else "?" for code in codes]
+        return dict(zip(self.profile.names, names, strict=False))
 
     def _stack(self) -> None:
         blocks, parts, start = [], [], 0
         for memory in self.memories_:
-            norms = np.linalg.norm(memory.prototypes_, axis=1, keepdims=True)
-            blocks.append(memory.prototypes_ / np.maximum(norms, np.float32(1e-12)))
+            blocks.append(memory.query_matrix())
             parts.append(slice(start, start + memory.n_classes))
             start += memory.n_classes
         self._stacked = np.ascontiguousarray(np.concatenate(blocks), dtype=np.float32)

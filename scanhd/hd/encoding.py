@@ -41,6 +41,8 @@ IntArray = NDArray[np.int64]
 
 Binding = Literal["bundle", "hadamard", "both"]
 BINDINGS: tuple[Binding, ...] = ("bundle", "hadamard", "both")
+Segment = Literal["instruction", "photo", "binding"]
+"""The parts of a hypervector: the instruction alone, the photo alone, their binding."""
 DEFAULT_BINDING: Binding = "both"
 """Chosen on validation keys carved from the training side of the default world: ``both``
 matched ``bundle`` on average Exact and beat it on all-five Exact; ``hadamard`` alone trailed
@@ -206,6 +208,16 @@ class BindingEncoder:
             )
         self._prepare()
         return self
+
+    def segments(self) -> dict[Segment, tuple[int, int]]:
+        """Columns ``(start, end)`` of the instruction alone, the photo alone and the binding."""
+        self._check_fitted()
+        text_end, image_end = int(self.layout_[0]), int(self.layout_[1])
+        return {
+            "instruction": (0, text_end),
+            "photo": (text_end, image_end),
+            "binding": (image_end, self.dim),
+        }
 
     def _layout(self) -> IntArray:
         """Where the segments end: ``[text_end, image_end, bundle_end]`` ``(3,)``.

@@ -17,6 +17,8 @@ Inference is the cosine-similarity argmax over the class hypervectors.
 
 from __future__ import annotations
 
+from copy import copy
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -150,6 +152,12 @@ class AssociativeMemory:
         coefficients = np.zeros((self.n_classes, len(labels)), dtype=np.float32)
         coefficients[labels, np.arange(len(labels))] = weights
         self.prototypes_ += coefficients @ block
+
+    def untrained(self, dim: int) -> AssociativeMemory:
+        """A memory with these hyperparameters and all-zero class hypervectors ``(k, dim)``."""
+        memory = copy(self)
+        memory._reset(dim)
+        return memory
 
     def _reset(self, dim: int) -> None:
         self.classes_ = np.arange(self.n_classes, dtype=np.int64)

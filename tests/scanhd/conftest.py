@@ -8,8 +8,9 @@ import pytest
 class Embeddings:
     """Clustered stand-in embeddings whose labels need both modalities.
 
-    Each sample draws an image cluster and a text cluster; parameter 0 follows the text cluster,
-    parameter 4 the image cluster, and the others an interaction of both.
+    Each sample draws an image cluster and a text cluster. As the default profile's
+    ``driven_by`` says of its parameters, 0 and 1 follow the text cluster, 2 and 4 the image
+    cluster, and 3 an interaction of both.
     """
 
     images: np.ndarray
@@ -30,7 +31,7 @@ def make_embeddings(n: int, seed: int, noise: float = 0.3) -> Embeddings:
         [
             text_cluster % 3,
             (text_cluster // 2) % 3,
-            (image_cluster + text_cluster) % 3,
+            (image_cluster // 2) % 3,
             (image_cluster * (text_cluster % 2)) % 3,
             image_cluster % 3,
         ],

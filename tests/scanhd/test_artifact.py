@@ -20,19 +20,22 @@ def saved(
     model = ScanHDRecommender(profile, dim=1024, binding="both", seed=11, epochs=3).fit(
         train_set.images, train_set.texts, train_set.targets
     )
-    manifest = artifact.build_manifest(
+    path = tmp_path_factory.mktemp("models") / "model.scanhd"
+    artifact.save(path, model, manifest_of(model, len(train_set.targets)))
+    return path, model
+
+
+def manifest_of(model: ScanHDRecommender, samples: int) -> dict[str, object]:
+    return artifact.build_manifest(
         model,
         encoder_name="lite",
         encoder_fingerprint="enc-a",
         image_dim=40,
         text_dim=64,
         data_hash="d" * 64,
-        samples=len(train_set.targets),
+        samples=samples,
         metrics={"validation": {"x": 1}},
     )
-    path = tmp_path_factory.mktemp("models") / "model.scanhd"
-    artifact.save(path, model, manifest)
-    return path, model
 
 
 def test_round_trip_predicts_identically(
@@ -116,14 +119,21 @@ def test_save_is_atomic(
     assert list(tmp_path.iterdir()) == []
 
 
-def rewrite(source: Path, target: Path, unknown_penalty: float | None) -> None:
-    """Copy an artifact without its configurations, the penalty set or (None) absent."""
+def rewrite(
+    source: Path, target: Path, hyperparameters: dict[str, object], dropped_arrays: str
+) -> None:
+    """Copy an artifact as an older version saved it.
+
+    Each named hyperparameter is set, or removed where given as None, and every array whose
+    name starts with ``dropped_arrays`` is left out.
+    """
     with zipfile.ZipFile(source) as archive, zipfile.ZipFile(target, "w") as copy:
         manifest = json.loads(archive.read("manifest.json"))
-        manifest["hyperparameters"].pop("unknown_penalty")
-        if unknown_penalty is not None:
-            manifest["hyperparameters"]["unknown_penalty"] = unknown_penalty
-        kept = [name for name in manifest["arrays"] if not name.startswith("configurations.")]
+        for name, value in hyperparameters.items():
+            manifest["hyperparameters"].pop(name)
+            if value is not None:
+                manifest["hyperparameters"][name] = value
+        kept = [name for name in manifest["arrays"] if not name.startswith(dropped_arrays)]
         manifest["arrays"] = {name: manifest["arrays"][name] for name in kept}
         copy.writestr("manifest.json", json.dumps(manifest))
         for name in kept:
@@ -134,13 +144,41 @@ def test_a_model_saved_before_joint_decoding_loads_with_independent_decoding(
     saved: tuple[Path, ScanHDRecommender], tmp_path: Path, test_set: Embeddings
 ) -> None:
     path, model = saved
-    rewrite(path, tmp_path / "older.scanhd", None)
+    rewrite(path, tmp_path / "older.scanhd", {"unknown_penalty": None}, "configurations.")
     loaded = artifact.load(tmp_path / "older.scanhd").recommender
     assert loaded.unknown_penalty == 0
     scores = model.scores(test_set.images, test_set.texts)
     expected = np.stack([block.argmax(axis=1) for block in scores], axis=1)
     assert np.array_equal(loaded.predict(test_set.images, test_set.texts), expected)
     # Joint decoding without the configurations it decodes over is refused, not guessed.
-    rewrite(path, tmp_path / "broken.scanhd", 0.05)
+    rewrite(path, tmp_path / "broken.scanhd", {"unknown_penalty": 0.05}, "configurations.")
     with pytest.raises(ArtifactError, match="no configurations"):
         artifact.load(tmp_path / "broken.scanhd")
+
+
+def test_a_model_saved_before_the_readouts_reads_the_whole_hypervector(
+    tmp_path: Path,
+    profile: SensorProfile,
+    train_set: Embeddings,
+    test_set: Embeddings,
+) -> None:
+    whole = ScanHDRecommender(profile, dim=1024, epochs=3, readouts="whole").fit(
+        train_set.images, train_set.texts, train_set.targets
+    )
+    artifact.save(tmp_path / "whole.scanhd", whole, manifest_of(whole, len(train_set.targets)))
+    rewrite(tmp_path / "whole.scanhd", tmp_path / "older.scanhd", {"readouts": None}, "readouts")
+    loaded = artifact.load(tmp_path / "older.scanhd").recommender
+    assert loaded.readouts == "whole"
+    np.testing.assert_array_equal(
+        loaded.predict(test_set.images, test_set.texts),
+        whole.predict(test_set.images, test_set.texts),
+    )
+    # Read by driver, the same class hypervectors would be compared on other segments.
+    rewrite(
+        tmp_path / "whole.scanhd",
+        tmp_path / "misread.scanhd",
+        {"readouts": "by_driver"},
+        "readouts",
+    )
+    with pytest.raises(ArtifactError, match="reads its memories as"):
+        artifact.load(tmp_path / "misread.scanhd")

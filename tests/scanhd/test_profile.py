@@ -31,6 +31,13 @@ def test_default_profile_matches_the_knowledge_base() -> None:
     assert profile.spec("cmos_dynamic_range").levels == (1, 5, 9)
     assert profile.spec("light_intensity").levels == ("low", "normal", "high")
     assert [spec.win1 for spec in profile.parameters] == [True, False, True, True, True]
+    assert [spec.driven_by for spec in profile.parameters] == [
+        "instruction",
+        "instruction",
+        "observation",
+        "both",
+        "observation",
+    ]
     assert profile.spec("exposure_time").unit == "us"
 
 
@@ -112,6 +119,10 @@ def test_exposure_limit_and_forbidden_combinations_of_a_plant_profile() -> None:
         ({"parameters": [{"name": "x", "levels": [1]}]}, "parameters[0].levels"),
         ({"parameters": [{"name": "x", "levels": [1, "a"]}]}, "parameters[0].levels"),
         ({"parameters": [{"name": "x", "levels": [1, 2], "win1": "yes"}]}, "parameters[0].win1"),
+        (
+            {"parameters": [{"name": "x", "levels": [1, 2], "driven_by": "photo"}]},
+            "parameters[0].driven_by",
+        ),
         ({"forbidden": [{"exposure_time": 480}]}, "forbidden[0].exposure_time"),
         (
             {

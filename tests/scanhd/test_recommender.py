@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -29,12 +31,11 @@ def test_every_binding_learns_all_five_parameters(
     train_set: Embeddings,
     test_set: Embeddings,
 ) -> None:
-    # Each binding alone in its plain form, then the default layout: parameters 2 and 3 need
-    # both clusters at once, so the bound dimensions must carry the interaction beside the
-    # unimodal ones. The Hadamard binding alone reads a one-modality parameter through the
-    # other's noise (its kernel is the product of both), so it is held to a lower bar. (The
-    # photo offsets mute the photo in a bundle: alone, the bundle with offsets gets the sum of
-    # the two clusters right only about 70% of the time here.)
+    # Each binding alone in its plain form (every memory reading the whole hypervector, as
+    # there are no segments to pick), then the default layout: parameter 3 needs both clusters
+    # at once, so the bound dimensions must carry the interaction beside the unimodal ones.
+    # The Hadamard binding alone reads a one-modality parameter through the other's noise (its
+    # kernel is the product of both), so it is held to a lower bar.
     floor = 0.85 if binding == "hadamard" else 0.9
     model = ScanHDRecommender(
         profile,
@@ -43,6 +44,7 @@ def test_every_binding_learns_all_five_parameters(
         unimodal_share=unimodal_share,
         image_offset=image_offset,
         epochs=10,
+        readouts="by_driver" if unimodal_share else "whole",
     )
     model.fit(train_set.images, train_set.texts, train_set.targets)
     accuracy = (model.predict(test_set.images, test_set.texts) == test_set.targets).mean(axis=0)
@@ -135,6 +137,39 @@ def test_stacked_scores_equal_each_memorys_cosine(
         np.testing.assert_allclose(block, memory.scores(hypervectors), atol=1e-5)
 
 
+def test_readouts_follow_the_profile_and_a_changed_profile_is_refused(
+    profile: SensorProfile, fitted: ScanHDRecommender, train_set: Embeddings
+) -> None:
+    assert [m.readout for m in fitted.memories_] == [
+        "instruction",
+        "instruction",
+        "observation",
+        "whole",
+        "observation",
+    ]
+    whole = ScanHDRecommender(profile, dim=1024, epochs=0, readouts="whole")
+    weights = whole.partial_fit(train_set.images, train_set.texts, train_set.targets)
+    assert weights.shape == (len(train_set.targets), 5)
+    assert {m.readout for m in whole.memories_} == {"whole"}
+    # A profile edited to say the photo decides the sampling frequency would read the saved
+    # class hypervectors through other segments than they were trained on.
+    edited = replace(
+        profile,
+        parameters=(
+            replace(profile.parameters[0], driven_by="observation"),
+            *profile.parameters[1:],
+        ),
+    )
+    reloaded = ScanHDRecommender(edited, **fitted.hyperparameters())
+    with pytest.raises(ValueError, match="reads its memories as"):
+        reloaded.load_state(fitted.state())
+    same = ScanHDRecommender(profile, **fitted.hyperparameters()).load_state(fitted.state())
+    np.testing.assert_array_equal(
+        same.predict(train_set.images, train_set.texts),
+        fitted.predict(train_set.images, train_set.texts),
+    )
+
+
 def test_calibrated_review_flags_uncertain_answers(profile: SensorProfile) -> None:
     # A noisier world than the fixtures', where the joint decoding still makes mistakes.
     train_set, test_set = make_embeddings(100, seed=1, noise=1.0), make_embeddings(500, 2, 1.0)
@@ -170,7 +205,8 @@ def test_partial_fit_from_scratch_then_more(
     weights = model.partial_fit(
         train_set.images[:700], train_set.texts[:700], train_set.targets[:700]
     )
-    assert weights.shape == (700, 5)
+    # One column per memory view: the two observation-driven parameters read two views each.
+    assert weights.shape == (700, 7)
     first = (model.predict(test_set.images, test_set.texts) == test_set.targets).mean()
     model.partial_fit(train_set.images[700:], train_set.texts[700:], train_set.targets[700:])
     second = (model.predict(test_set.images, test_set.texts) == test_set.targets).mean()
