@@ -1,9 +1,9 @@
 """The ScanHD recommender: one shared hypervector, one associative memory per parameter.
 
 ``(e_o, e_t)`` -> :class:`~scanhd.hd.encoding.BindingEncoder` -> ``h`` -> for each parameter of
-the sensor profile, the cosine similarity to its class hypervectors, read from the segments of
-``h`` that decide it (:mod:`scanhd.hd.readout`, by the profile's ``driven_by``) -> each
-parameter's argmax
+the sensor profile, the cosine similarity to its class hypervectors (read from all of ``h``, or
+with ``readouts="by_driver"`` from the segments that decide the parameter, see
+:mod:`scanhd.hd.readout`) -> each parameter's argmax
 or, with an ``unknown_penalty``, the configuration of the largest summed similarity
 (:class:`~scanhd.hd.configurations.ConfigurationSet`). The scores are reported with the margin
 by which each chosen level leads.
@@ -40,6 +40,11 @@ READOUT_OF_DRIVER: dict[Driver, Readout] = {
     "both": "whole",
 }
 """The readout of a parameter by what its profile says drives it."""
+DEFAULT_READOUTS: Readouts = "whole"
+"""On validation keys reading by driver lifted average Exact by 1.5 points, but corrections
+learned incrementally (beside the wrong labels a full fit learned, until the next full retrain)
+lowered held-out Exact where whole-hypervector memories raise it: a correction to a memory on
+the photo alone moves every part that looks alike (the README's evaluation section)."""
 
 DEFAULT_REVIEW_PRECISION = 0.98
 """Calibration target: predictions whose margin clears the threshold are right this often."""
@@ -111,7 +116,7 @@ class ScanHDRecommender:
         seed: int = 0,
         modalities: Literal["both", "image", "text"] = "both",
         unknown_penalty: float = DEFAULT_UNKNOWN_PENALTY,
-        readouts: Readouts = "by_driver",
+        readouts: Readouts = DEFAULT_READOUTS,
     ) -> None:
         self.profile = profile
         self.dim = dim

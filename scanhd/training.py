@@ -24,7 +24,12 @@ from scanhd.hd.encoding import (
 from scanhd.hd.memory import DEFAULT_MARGIN
 from scanhd.metrics import parameter_metrics
 from scanhd.profile import SensorProfile
-from scanhd.recommender import DEFAULT_REVIEW_PRECISION, Readouts, ScanHDRecommender
+from scanhd.recommender import (
+    DEFAULT_READOUTS,
+    DEFAULT_REVIEW_PRECISION,
+    Readouts,
+    ScanHDRecommender,
+)
 from scanhd.splits import key_split
 
 
@@ -42,7 +47,7 @@ class TrainingConfig:
     margin: float = DEFAULT_MARGIN
     seed: int = 0
     unknown_penalty: float = DEFAULT_UNKNOWN_PENALTY
-    readouts: Readouts = "by_driver"
+    readouts: Readouts = DEFAULT_READOUTS
     validation_share: float = 0.1
     review_precision: float = DEFAULT_REVIEW_PRECISION
 

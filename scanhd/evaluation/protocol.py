@@ -39,15 +39,13 @@ SPLITS = ("row", "position", "rotation", "lighting")
 CURVE_METHODS = ("scanhd", "early_fusion", "late_fusion", "text_lr", "obs_only", "rule_lookup")
 CHOICES: dict[str, dict[str, float | str]] = {
     "margin 0.1": {"margin": 0.1},
-    "no unimodal dimensions": {"unimodal_share": 0.0, "readouts": "whole"},
+    "no unimodal dimensions": {"unimodal_share": 0.0},
     "no photo offsets": {"image_offset": 0.0},
     "independent decoding": {"unknown_penalty": 0.0},
-    "whole-hypervector readouts": {"readouts": "whole"},
+    "readouts by driver": {"readouts": "by_driver"},
 }
 """Alternatives to defaults of :class:`~scanhd.training.TrainingConfig`, each changing one of
-them (without unimodal dimensions there is no segment for a readout to pick, so every memory
-reads the whole hypervector there too); the report sets them beside the default on the same
-validation keys."""
+them; the report sets them beside the default on the same validation keys."""
 
 
 @dataclass(frozen=True)

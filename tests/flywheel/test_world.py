@@ -169,7 +169,8 @@ def test_the_default_world_is_balanced(seed: int) -> None:
     either = sum(is_generic_target(p.slots.target) or not p.names_object for p in plans) / len(
         plans
     )
-    assert 0.25 < generic < 0.45 and 0.28 < unnamed < 0.5 and 0.4 <= either <= 0.6
+    # Many instructions leave the surface to the photo, many name an object-specific target.
+    assert 0.35 < generic < 0.55 and 0.4 < unnamed < 0.6 and 0.5 <= either <= 0.7
     for plan in plans:
         named = any(
             name.casefold() in plan.instruction.casefold() for name in plan.obj.spoken_names

@@ -138,8 +138,15 @@ def test_stacked_scores_equal_each_memorys_cosine(
 
 
 def test_readouts_follow_the_profile_and_a_changed_profile_is_refused(
-    profile: SensorProfile, fitted: ScanHDRecommender, train_set: Embeddings
+    profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
 ) -> None:
+    fitted = ScanHDRecommender(profile, dim=4096, epochs=10, readouts="by_driver")
+    fitted.fit(train_set.images, train_set.texts, train_set.targets)
+    accuracy = (fitted.predict(test_set.images, test_set.texts) == test_set.targets).mean(axis=0)
+    assert accuracy.min() > 0.9, accuracy
+    # One column of update weights per memory view: the observation readouts have two.
+    weights = fitted.partial_fit(test_set.images, test_set.texts, test_set.targets)
+    assert weights.shape == (len(test_set.targets), 7)
     assert [m.readout for m in fitted.memories_] == [
         "instruction",
         "instruction",
@@ -147,9 +154,8 @@ def test_readouts_follow_the_profile_and_a_changed_profile_is_refused(
         "whole",
         "observation",
     ]
-    whole = ScanHDRecommender(profile, dim=1024, epochs=0, readouts="whole")
-    weights = whole.partial_fit(train_set.images, train_set.texts, train_set.targets)
-    assert weights.shape == (len(train_set.targets), 5)
+    whole = ScanHDRecommender(profile, dim=1024, epochs=0)
+    whole.partial_fit(train_set.images, train_set.texts, train_set.targets)
     assert {m.readout for m in whole.memories_} == {"whole"}
     # A profile edited to say the photo decides the sampling frequency would read the saved
     # class hypervectors through other segments than they were trained on.
@@ -205,8 +211,7 @@ def test_partial_fit_from_scratch_then_more(
     weights = model.partial_fit(
         train_set.images[:700], train_set.texts[:700], train_set.targets[:700]
     )
-    # One column per memory view: the two observation-driven parameters read two views each.
-    assert weights.shape == (700, 7)
+    assert weights.shape == (700, 5)
     first = (model.predict(test_set.images, test_set.texts) == test_set.targets).mean()
     model.partial_fit(train_set.images[700:], train_set.texts[700:], train_set.targets[700:])
     second = (model.predict(test_set.images, test_set.texts) == test_set.targets).mean()
