@@ -63,8 +63,8 @@ _NAMED_SHARE_GENERIC = 0.25
 An operator standing at the cell rarely names the part in front of the robot, so three in
 four such instructions leave the surface to the photo. With these shares (instead of 0.12 and
 0.35) the photo decides the exposure and the light intensity visibly: on validation keys the
-instruction-only ablation fell from about 8 and 12 points below ScanHD on those two to about
-19 and 22 (the evaluation section of the README)."""
+instruction-only ablation falls about 14 and 16 points below ScanHD on those two, where it fell
+about 6.5 below in the earlier world (the evaluation section of the README)."""
 _NAMED_SHARE_SPECIFIC = 0.75
 """Chance that an instruction on an object-specific region names the object."""
 _LOCAL_GENERIC = tuple(name for name in GENERIC_TARGET_NAMES if name != "whole object")
