@@ -41,7 +41,7 @@ READOUT_OF_DRIVER: dict[Driver, Readout] = {
 }
 """The readout of a parameter by what its profile says drives it."""
 DEFAULT_READOUTS: Readouts = "whole"
-"""On validation keys reading by driver lifted average Exact by 1.5 points, but corrections
+"""On validation keys reading by driver lifted average Exact by 1.5 to 3 points, but corrections
 learned incrementally (beside the wrong labels a full fit learned, until the next full retrain)
 lowered held-out Exact where whole-hypervector memories raise it: a correction to a memory on
 the photo alone moves every part that looks alike (the README's evaluation section)."""

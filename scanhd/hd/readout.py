@@ -14,9 +14,10 @@ views' cosine similarities:
   can tell, so one that knows the surface (a named solder joint, a visible black anodising)
   speaks up even where the other cannot, and the binding is left out.
 
-On validation keys of the default world, reading the exposure time and light intensity through
-``observation`` lifted each by about 3 points of Exact over ``whole``, and the sampling
-frequency through ``instruction`` by about 0.3 (the evaluation report's choices table).
+On validation keys of the earlier default world, reading the exposure time and light intensity
+through ``observation`` lifted each by about 3 points of Exact over ``whole``, and the sampling
+frequency through ``instruction`` by about 0.3 (the README's evaluation section). Corrections
+learned incrementally fare worse with them, so the recommender reads ``whole`` by default.
 """
 
 from __future__ import annotations
