@@ -133,7 +133,7 @@ class ReadoutMemory:
         disjoint, so their weighted sum is one matrix.
         """
         self._check_fitted()
-        query = np.zeros_like(self.prototypes_)
+        query = np.zeros((self.n_classes, self.dim_), dtype=np.float32)
         for memory, columns, weight in zip(self.views_, self.columns_, self.weights_, strict=True):
             prototypes = memory.prototypes_
             norms = np.maximum(np.linalg.norm(prototypes, axis=1, keepdims=True), 1e-12)
