@@ -16,8 +16,8 @@ views' cosine similarities:
 
 On validation keys of the earlier default world, reading the exposure time and light intensity
 through ``observation`` lifted each by about 3 points of Exact over ``whole``, and the sampling
-frequency through ``instruction`` by about 0.3 (the README's evaluation section). Corrections
-learned incrementally fare worse with them, so the recommender reads ``whole`` by default.
+frequency through ``instruction`` by about 0.3 (the README's evaluation section); the
+recommender reads each parameter by what its profile says drives it.
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ class ReadoutMemory:
             self._reset(hypervectors.shape[1])
         return np.stack(
             [
-                memory.partial_fit(hypervectors[:, columns], labels)
+                memory.partial_fit(_read(hypervectors, columns), labels)
                 for memory, columns in zip(self.views_, self.columns_, strict=True)
             ],
             1,
@@ -101,7 +101,7 @@ class ReadoutMemory:
         """Refinement epochs of every view; returns their summed last-epoch violations."""
         self._check_fitted()
         return sum(
-            memory.refine(hypervectors[:, columns], labels, epochs)
+            memory.refine(_read(hypervectors, columns), labels, epochs)
             for memory, columns in zip(self.views_, self.columns_, strict=True)
         )
 
@@ -110,14 +110,14 @@ class ReadoutMemory:
         self._check_fitted()
         weights = np.asarray(weights, dtype=np.float32).reshape(len(labels), self.n_views)
         for view, (memory, columns) in enumerate(zip(self.views_, self.columns_, strict=True)):
-            memory.unlearn(hypervectors[:, columns], labels, weights[:, view])
+            memory.unlearn(_read(hypervectors, columns), labels, weights[:, view])
 
     def scores(self, hypervectors: FloatArray) -> FloatArray:
         """Weighted mean of the views' cosine similarities: ``(n, D)`` -> ``(n, n_classes)``."""
         self._check_fitted()
         total = np.zeros((hypervectors.shape[0], self.n_classes), dtype=np.float32)
         for memory, columns, weight in zip(self.views_, self.columns_, self.weights_, strict=True):
-            total += np.float32(weight) * memory.scores(hypervectors[:, columns])
+            total += np.float32(weight) * memory.scores(_read(hypervectors, columns))
         return total
 
     def predict(self, hypervectors: FloatArray) -> IntArray:
@@ -195,6 +195,12 @@ class ReadoutMemory:
     def _check_fitted(self) -> None:
         if not hasattr(self, "views_"):
             raise NotFittedError("the memory is not trained; call fit() first")
+
+
+def _read(hypervectors: FloatArray, columns: slice | NDArray[np.int64]) -> FloatArray:
+    """A view's columns of ``(n, D)`` hypervectors, row-major: taking scattered columns yields
+    a column-major copy, whose rows the memory would gather batch after batch from all over."""
+    return np.ascontiguousarray(hypervectors[:, columns])
 
 
 def _width(columns: slice | NDArray[np.int64], dim: int) -> int:
