@@ -15,7 +15,7 @@ from sqlalchemy import select
 from app.service_cli import CommandError, command_settings, database_sessions
 from flywheel.importing import import_dataset
 from flywheel.knowledge import OBJECTS_BY_ID
-from flywheel.retraining import Retrainer, RetrainPolicy
+from flywheel.retraining import Retrainer
 from flywheel.review.store_checks import StoreChecker
 from flywheel.store.models import Photo, Sample
 from flywheel.store.photos import EXTENSIONS, PhotoStore
@@ -59,7 +59,7 @@ def _retrain(arguments: argparse.Namespace) -> None:
             encoder,
             load_profile(),
             PhotoStore(settings.data_dir / "photos"),
-            RetrainPolicy(tolerance_points=settings.retrain_tolerance_points),
+            settings.retrain_policy(),
         )
         job = retrainer.run("full" if arguments.full else "incremental", "command line")
     print(json.dumps({"job": job.id, "status": job.status, **job.report}, indent=2))

@@ -18,7 +18,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.registry import ModelRegistry
 from app.settings import Settings
 from flywheel.errors import ConflictError
-from flywheel.retraining import Kind, Retrainer, RetrainPolicy, Started
+from flywheel.retraining import Kind, Retrainer, Started
 from flywheel.review.refiner import KnowledgeRefiner, Refiner
 from flywheel.review.store_checks import StoreChecker
 from flywheel.review.verdicts import CheckSample
@@ -54,7 +54,7 @@ class FlywheelRuntime:
             encoder,
             profile,
             photos,
-            RetrainPolicy(tolerance_points=settings.retrain_tolerance_points),
+            settings.retrain_policy(),
             on_promote=registry.install,
         )
         self._wake = threading.Event()

@@ -9,6 +9,7 @@ from typing import Literal
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from flywheel.retraining import RetrainPolicy
 from flywheel.store.database import sqlite_url
 
 
@@ -68,7 +69,11 @@ class Settings(BaseSettings):
     """Review rounds after which a revision that still fails a check is rejected."""
 
     retrain_tolerance_points: float = Field(0.5, ge=0)
-    """Largest drop of held-out average Exact (points) that still promotes a retrained model."""
+    """Drop of held-out average Exact (points) that always promotes a retrained model."""
+
+    retrain_noise_z: float = Field(1.645, ge=0)
+    """Standard errors of the paired held-out differences by which a larger drop still
+    promotes it (0: the tolerance alone)."""
 
     retrain_after_samples: int = Field(1, ge=0)
     """Start an incremental retrain once this many samples became canonical or were rejected
@@ -79,6 +84,11 @@ class Settings(BaseSettings):
 
     def review_lease(self) -> timedelta:
         return timedelta(minutes=self.review_lease_minutes)
+
+    def retrain_policy(self) -> RetrainPolicy:
+        return RetrainPolicy(
+            tolerance_points=self.retrain_tolerance_points, noise_z=self.retrain_noise_z
+        )
 
     def resolved_database_url(self) -> str:
         return self.database_url or sqlite_url(self.data_dir / "scanhd.db")

@@ -5,9 +5,10 @@ rejected samples that had been learned incrementally are unlearned with the weig
 when they were learned; a rejected sample learned inside a full fit has no such record and is
 counted as ``needs_full_retrain`` (the service then runs a full retrain after it). Full: a
 fresh fit on every canonical training sample. Either way the candidate is scored on the fixed
-held-out samples beside its parent, and becomes active only if its average Exact is at most
-``tolerance_points`` lower; otherwise it stays inactive with its report. One retrain runs at a
-time across every replica (a database lease).
+held-out samples beside its parent, and becomes active only if its average Exact is not lower
+by more than ``tolerance_points`` plus the noise of the comparison (:func:`allowed_drop`);
+otherwise it stays inactive with its report. One retrain runs at a time across every replica
+(a database lease).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from datetime import timedelta
 from typing import Any, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -31,7 +33,6 @@ from flywheel.store.models import Contribution, RetrainJob, Sample, utc_now
 from flywheel.store.photos import PhotoStore
 from scanhd import artifact
 from scanhd.encoders.base import Encoder, FloatArray
-from scanhd.metrics import parameter_metrics
 from scanhd.profile import SensorProfile
 from scanhd.recommender import ScanHDRecommender
 
@@ -39,12 +40,19 @@ logger = logging.getLogger("scanhd.retrain")
 
 RETRAIN_LEASE = "retrain"
 Kind = Literal["incremental", "full"]
+Shares = NDArray[np.float64]
+"""Per held-out sample, the percentage of its parameters answered right ``(n,)``."""
 
 
 @dataclass(frozen=True)
 class RetrainPolicy:
     tolerance_points: float = 0.5
-    """Largest drop of held-out average Exact that still promotes the candidate."""
+    """Drop of held-out average Exact (points) that promotes the candidate however precisely
+    the held-out samples measure it."""
+    noise_z: float = 1.645
+    """Standard errors of the paired held-out differences that a drop may exceed the tolerance
+    by: a held-out set of a few keys cannot tell a drop of two answers from noise, and a
+    correction should not wait on it (1.645: one-sided 95%; 0: the tolerance alone)."""
     lease: timedelta = timedelta(minutes=30)
     """How long a crashed retrain keeps others from starting."""
 
@@ -172,11 +180,17 @@ class Retrainer:
                 False,
                 None,
             )
-        before = self._score(parent.recommender, holdout)
-        after = self._score(candidate, holdout)
-        promoted = after >= before - self._policy.tolerance_points
+        before = self._right(parent.recommender, holdout)
+        after = self._right(candidate, holdout)
+        allowed = allowed_drop(before, after, self._policy)
+        promoted = _percent(after) >= _percent(before) - allowed
         metrics = {
-            "holdout": {"samples": len(holdout), "parent": before, "candidate": after},
+            "holdout": {
+                "samples": len(holdout),
+                "parent": _percent(before),
+                "candidate": _percent(after),
+                "allowed_drop": round(allowed, 3),
+            },
             "changes": changes,
             "kind": kind,
         }
@@ -194,7 +208,7 @@ class Retrainer:
         version = str(manifest["version"])
         with transaction(self._sessions) as session:
             note = f"{kind} retrain of {parent_version}: " + (
-                f"held-out average Exact {before:.1f} -> {after:.1f}"
+                f"held-out average Exact {_percent(before):.1f} -> {_percent(after):.1f}"
             )
             versions.add_version(session, artifact.to_bytes(candidate, manifest), manifest, note)
             for sample_id, action, recorded in weights:
@@ -279,12 +293,35 @@ class Retrainer:
         ).reshape(len(rows), len(self._profile.parameters))
         return Batch([row.id for row in rows], images, texts, targets)
 
-    def _score(self, recommender: ScanHDRecommender, holdout: Batch) -> float:
+    def _right(self, recommender: ScanHDRecommender, holdout: Batch) -> Shares:
+        """Per held-out sample, the percentage of its parameters answered right ``(n,)``.
+
+        Their mean is the average Exact over parameters.
+        """
         if not len(holdout):
-            return 0.0
+            return np.zeros(0)
         predicted = recommender.predict(holdout.images, holdout.texts)
-        metrics = parameter_metrics(self._profile, holdout.targets, predicted)
-        return round(float(metrics["average"]["exact"]), 3)
+        right: Shares = 100.0 * (predicted == holdout.targets).mean(axis=1)
+        return right
+
+
+def allowed_drop(parent: Shares, candidate: Shares, policy: RetrainPolicy) -> float:
+    """How far the candidate's held-out average Exact may fall below its parent's (points).
+
+    ``parent`` and ``candidate`` ``(n,)`` are each held-out sample's percentage of parameters
+    right; the difference of their means is measured on the same samples, so its standard
+    error is that of the per-sample differences. Views of one key move together, which makes
+    this error an underestimate: the allowance errs towards rejecting.
+    """
+    if len(parent) < 2:
+        return policy.tolerance_points
+    differences = candidate - parent
+    standard_error = float(differences.std(ddof=1) / np.sqrt(len(differences)))
+    return policy.tolerance_points + policy.noise_z * standard_error
+
+
+def _percent(right: Shares) -> float:
+    return round(float(right.mean()), 3) if len(right) else 0.0
 
 
 def _lineage(session: Session, version: str) -> list[str]:

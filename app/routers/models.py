@@ -70,7 +70,8 @@ def start_retrain(
 ) -> RetrainJobPublic:
     """Incremental (default): newly canonical samples are added and rejected ones unlearned;
     full: a fresh fit on every canonical sample. The candidate becomes active only if its
-    held-out average Exact is no more than the configured tolerance below its parent's."""
+    held-out average Exact is not below its parent's by more than the configured tolerance
+    plus the noise of the paired comparison (the job report's ``holdout.allowed_drop``)."""
     job_id = state.flywheel.request_retrain((body or RetrainCreate()).kind, caller.name)
     with state.sessions() as session:
         return retrain_job_public(_job(session, job_id))

@@ -135,7 +135,7 @@ def test_reviewed_corrections_retrain_the_memories(
             job = client.get(f"/v1/models/retrain/{job['id']}", headers=as_admin).json()
         assert job["status"] == "promoted", job["report"]
         holdout = job["report"]["holdout"]
-        assert holdout["candidate"] >= holdout["parent"] - 0.5
+        assert holdout["candidate"] >= holdout["parent"] - holdout["allowed_drop"]
         assert job["kind"] == "incremental"
         assert job["report"]["changes"]["learned"] >= len(caught)
         assert job["report"]["changes"]["needs_full_retrain"] == len(caught)
