@@ -1,8 +1,8 @@
 """The ScanHD recommender: one shared hypervector, one associative memory per parameter.
 
 ``(e_o, e_t)`` -> :class:`~scanhd.hd.encoding.BindingEncoder` -> ``h`` -> for each parameter of
-the sensor profile, the cosine similarity to its class hypervectors (read from all of ``h``, or
-with ``readouts="by_driver"`` from the segments that decide the parameter, see
+the sensor profile, the cosine similarity to its class hypervectors (read from the segments
+that decide the parameter, or with ``readouts="whole"`` from all of ``h``, see
 :mod:`scanhd.hd.readout`) -> each parameter's argmax
 or, with an ``unknown_penalty``, the configuration of the largest summed similarity
 (:class:`~scanhd.hd.configurations.ConfigurationSet`). The scores are reported with the margin
@@ -40,11 +40,9 @@ READOUT_OF_DRIVER: dict[Driver, Readout] = {
     "both": "whole",
 }
 """The readout of a parameter by what its profile says drives it."""
-DEFAULT_READOUTS: Readouts = "whole"
-"""On validation keys reading by driver lifted average Exact by 1.5 to 3 points, but corrections
-learned incrementally (beside the wrong labels a full fit learned, until the next full retrain)
-lowered held-out Exact where whole-hypervector memories raise it: a correction to a memory on
-the photo alone moves every part that looks alike (the README's evaluation section)."""
+DEFAULT_READOUTS: Readouts = "by_driver"
+"""On validation keys reading by driver lifted average Exact by 1.3 to 3.1 points and all-five
+Exact by 0.6 to 5 over whole-hypervector memories (the README's evaluation section)."""
 
 DEFAULT_REVIEW_PRECISION = 0.98
 """Calibration target: predictions whose margin clears the threshold are right this often."""

@@ -39,13 +39,15 @@ SPLITS = ("row", "position", "rotation", "lighting")
 CURVE_METHODS = ("scanhd", "early_fusion", "late_fusion", "text_lr", "obs_only", "rule_lookup")
 CHOICES: dict[str, dict[str, float | str]] = {
     "margin 0.1": {"margin": 0.1},
-    "no unimodal dimensions": {"unimodal_share": 0.0},
+    # Readouts by driver read the unimodal segments, so without them every memory reads all.
+    "no unimodal dimensions (whole readouts)": {"unimodal_share": 0.0, "readouts": "whole"},
     "no photo offsets": {"image_offset": 0.0},
     "independent decoding": {"unknown_penalty": 0.0},
-    "readouts by driver": {"readouts": "by_driver"},
+    "whole-hypervector readouts": {"readouts": "whole"},
 }
 """Alternatives to defaults of :class:`~scanhd.training.TrainingConfig`, each changing one of
-them; the report sets them beside the default on the same validation keys."""
+them (and the readouts where it leaves them nothing to read); the report sets them beside the
+default on the same validation keys."""
 
 
 @dataclass(frozen=True)

@@ -110,10 +110,11 @@ def markdown(report: dict[str, Any], profile: SensorProfile, plots: Sequence[str
         "instruction. The configuration is decoded jointly (the one of the largest summed "
         "similarity, one that training has not shown paying 0.03), so that evidence on one "
         "parameter settles another that depends on the same surface or detail: that lifts "
-        "all-five Exact most. The readouts by driver (not the default: corrections learned "
-        "incrementally fare worse with them) have the exposure time and the light intensity "
-        "fuse a memory on the instruction alone with one on the photo alone, and the sampling "
-        "frequency and the measurement range leave out the photo alone.",
+        "all-five Exact most. Each memory reads the segments that decide its parameter "
+        "(readouts by driver): the exposure time and the light intensity fuse a memory on the "
+        "instruction alone with one on the photo alone, and the sampling frequency and the "
+        "measurement range leave out the photo alone; whole-hypervector readouts, every memory "
+        "on all of it, were the default before.",
         "",
         *_choice_table(report["choices"]),
         "",

@@ -140,7 +140,7 @@ def test_stacked_scores_equal_each_memorys_cosine(
 def test_readouts_follow_the_profile_and_a_changed_profile_is_refused(
     profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
 ) -> None:
-    fitted = ScanHDRecommender(profile, dim=4096, epochs=10, readouts="by_driver")
+    fitted = ScanHDRecommender(profile, dim=4096, epochs=10)  # by driver, the default
     fitted.fit(train_set.images, train_set.texts, train_set.targets)
     accuracy = (fitted.predict(test_set.images, test_set.texts) == test_set.targets).mean(axis=0)
     assert accuracy.min() > 0.9, accuracy
@@ -154,7 +154,7 @@ def test_readouts_follow_the_profile_and_a_changed_profile_is_refused(
         "whole",
         "observation",
     ]
-    whole = ScanHDRecommender(profile, dim=1024, epochs=0)
+    whole = ScanHDRecommender(profile, dim=1024, epochs=0, readouts="whole")
     whole.partial_fit(train_set.images, train_set.texts, train_set.targets)
     assert {m.readout for m in whole.memories_} == {"whole"}
     # A profile edited to say the photo decides the sampling frequency would read the saved
@@ -211,7 +211,7 @@ def test_partial_fit_from_scratch_then_more(
     weights = model.partial_fit(
         train_set.images[:700], train_set.texts[:700], train_set.targets[:700]
     )
-    assert weights.shape == (700, 5)
+    assert weights.shape == (700, 7)  # a column per memory view
     first = (model.predict(test_set.images, test_set.texts) == test_set.targets).mean()
     model.partial_fit(train_set.images[700:], train_set.texts[700:], train_set.targets[700:])
     second = (model.predict(test_set.images, test_set.texts) == test_set.targets).mean()
