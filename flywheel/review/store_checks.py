@@ -55,6 +55,8 @@ class StoreChecker:
         self._config = config or CheckerConfig()
         self._checker: ConsistencyChecker | None = None
         self._refresh_lock = threading.Lock()
+        self._texts: dict[str, FloatArray] = {}
+        """Instruction embeddings of earlier refits (used under the refresh lock only)."""
 
     @property
     def fitted(self) -> bool:
@@ -114,9 +116,10 @@ class StoreChecker:
                 if len({row.key or row.id for row in rows}) < 2:
                     return
                 triplets = [triplet_of(row) for row in rows]
-                embeddings = Embeddings(
-                    images, text_embeddings(self._encoder, [row.instruction for row in rows])
+                texts = text_embeddings(
+                    self._encoder, [row.instruction for row in rows], self._texts
                 )
+                embeddings = Embeddings(images, texts)
                 self._checker = ConsistencyChecker(self._profile, self._config).fit(
                     triplets, embeddings
                 )

@@ -24,7 +24,7 @@ from PIL import Image
 from scanhd.encoders.base import FloatArray
 from scanhd.encoders.hashing import file_sha256
 from scanhd.encoders.offline import require_offline
-from scanhd.encoders.threads import torch_threads
+from scanhd.encoders.threads import FairLock, torch_threads
 from scanhd.errors import EncoderUnavailableError
 
 SCHEMAS = ("hf-hub:", "local-dir:")
@@ -75,7 +75,7 @@ class ClipEncoder:
         self.batch_size = batch_size
         self.threads = threads
         self.architecture, self._config = _resolve_config(model_name)
-        self._lock = threading.Lock()
+        self._lock = FairLock()
         self._model: Any = None
         self._preprocess: Callable[[Image.Image], Any] | None = None
         self._tokenizer: Callable[[list[str]], Any] | None = None
@@ -134,9 +134,10 @@ class ClipEncoder:
         import torch
 
         out = np.zeros((len(items), int(self._config["embed_dim"])), dtype=np.float32)
-        with self._lock, torch.no_grad(), torch_threads(self.threads):
-            model = self._load_locked()
-            for start in range(0, len(items), self.batch_size):
+        for start in range(0, len(items), self.batch_size):
+            # Taken per batch, so another caller waits for one batch (see threads.FairLock).
+            with self._lock, torch.no_grad(), torch_threads(self.threads):
+                model = self._load_locked()
                 batch = prepare(items[start : start + self.batch_size])
                 embeddings = forward(model, batch)
                 out[start : start + len(embeddings)] = embeddings.float().numpy()

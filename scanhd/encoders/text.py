@@ -13,7 +13,6 @@ use or on an explicit :meth:`MiniLMTextEncoder.load`, once, under a lock.
 from __future__ import annotations
 
 import hashlib
-import threading
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,7 +22,7 @@ from numpy.typing import NDArray
 
 from scanhd.encoders.hashing import file_sha256
 from scanhd.encoders.offline import require_offline
-from scanhd.encoders.threads import torch_threads
+from scanhd.encoders.threads import FairLock, torch_threads
 from scanhd.errors import EncoderUnavailableError
 
 FloatArray = NDArray[np.float32]
@@ -88,7 +87,7 @@ class MiniLMTextEncoder:
                 f"{self.model_dir}: not a MiniLM model directory ({WEIGHTS_FILE} is missing)"
             )
         self._model: Any = None
-        self._lock = threading.Lock()
+        self._lock = FairLock()
 
     @property
     def dim(self) -> int:
@@ -117,18 +116,21 @@ class MiniLMTextEncoder:
         """``(n,)`` sentences -> ``(n, 384)`` float32 with unit rows."""
         if not texts:
             return np.zeros((0, MINILM_DIM), dtype=np.float32)
-        # One lock for loading and encoding: a fast tokenizer must not be used by two threads
-        # at once, and a CPU forward pass already uses every core.
-        with self._lock, torch_threads(self.threads):
-            model = self._load_locked()
-            embeddings = model.encode(
-                list(texts),
-                batch_size=self.batch_size,
-                normalize_embeddings=True,
-                convert_to_numpy=True,
-                show_progress_bar=False,
-            )
-        return np.ascontiguousarray(embeddings, dtype=np.float32)
+        batches = []
+        for start in range(0, len(texts), self.batch_size):
+            # One lock for loading and encoding, taken per batch (see threads.FairLock).
+            with self._lock, torch_threads(self.threads):
+                model = self._load_locked()
+                batches.append(
+                    model.encode(
+                        list(texts[start : start + self.batch_size]),
+                        batch_size=self.batch_size,
+                        normalize_embeddings=True,
+                        convert_to_numpy=True,
+                        show_progress_bar=False,
+                    )
+                )
+        return np.ascontiguousarray(np.concatenate(batches), dtype=np.float32)
 
     def _load_locked(self) -> Any:
         if self._model is not None:
