@@ -29,6 +29,7 @@ from flywheel.store.embeddings import image_embeddings, text_embeddings
 from flywheel.store.models import Sample
 from flywheel.store.photos import PhotoStore
 from scanhd.encoders.base import Encoder, FloatArray
+from scanhd.encoders.threads import background
 from scanhd.profile import SensorProfile
 
 logger = logging.getLogger("scanhd.checks")
@@ -102,7 +103,7 @@ class StoreChecker:
         with contextlib.suppress(OSError):
             # A background fit must not slow the requests and retrains of this worker.
             os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), REFIT_NICENESS)
-        with self._refresh_lock:
+        with self._refresh_lock, background():
             try:
                 with self._sessions() as session, session.begin():
                     rows = list(

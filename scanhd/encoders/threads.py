@@ -7,20 +7,36 @@ against 3.5 ms. The encoders therefore run their forward passes with one thread 
 inside :func:`torch_threads`, and restore the process's setting afterwards.
 
 An encoder runs one forward pass at a time (a fast tokenizer must not be used by two threads at
-once) and takes its :class:`FairLock` per batch, so a long encode in the background (a
-checker's refit, at low priority) keeps a request or a retrain waiting for one batch only.
+once) and takes its :class:`FairLock` per batch. A thread that does background work (a
+checker's refit) marks itself with :func:`background`; a waiting thread that is not marked goes
+first, so a request or a retrain waits for at most the batch in progress.
 """
 
 from __future__ import annotations
 
 import threading
+from collections import deque
 from collections.abc import Iterator
 from contextlib import contextmanager
 from types import TracebackType
 
+_local = threading.local()
+
+
+@contextmanager
+def background() -> Iterator[None]:
+    """Mark the calling thread's work as background: it yields the encoders to other threads."""
+    previous = getattr(_local, "background", False)
+    _local.background = True
+    try:
+        yield
+    finally:
+        _local.background = previous
+
 
 class FairLock:
-    """A mutex handed to its waiters in the order they asked for it.
+    """A mutex for one forward pass: waiters are served in the order they asked, except that
+    a thread inside :func:`background` waits while any other thread does.
 
     A plain :class:`threading.Lock` released and taken again by a thread in a loop usually goes
     straight back to that thread, so a waiter can starve until the loop ends (measured: a
@@ -29,14 +45,26 @@ class FairLock:
 
     def __init__(self) -> None:
         self._condition = threading.Condition()
-        self._next_ticket = 0
-        self._serving = 0
+        self._held = False
+        self._waiting: dict[bool, deque[object]] = {False: deque(), True: deque()}
 
     def __enter__(self) -> FairLock:
+        is_background = getattr(_local, "background", False)
+        turn, queue, others = object(), self._waiting[is_background], self._waiting[False]
+
+        def mine() -> bool:
+            return not self._held and queue[0] is turn and (not is_background or not others)
+
         with self._condition:
-            ticket = self._next_ticket
-            self._next_ticket += 1
-            self._condition.wait_for(lambda: self._serving == ticket)
+            queue.append(turn)
+            try:
+                self._condition.wait_for(mine)
+            except BaseException:
+                queue.remove(turn)  # an interrupted waiter must not hold up the ones behind
+                self._condition.notify_all()
+                raise
+            queue.popleft()
+            self._held = True
         return self
 
     def __exit__(
@@ -46,7 +74,7 @@ class FairLock:
         trace: TracebackType | None,
     ) -> None:
         with self._condition:
-            self._serving += 1
+            self._held = False
             self._condition.notify_all()
 
 

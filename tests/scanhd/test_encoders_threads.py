@@ -1,11 +1,11 @@
-"""The encoders' lock: a waiter is served before the holder can take it again."""
+"""The encoders' lock: waiters in order, background work after everyone else."""
 
 from __future__ import annotations
 
 import threading
 import time
 
-from scanhd.encoders.threads import FairLock
+from scanhd.encoders.threads import FairLock, background
 
 
 def test_a_waiting_thread_goes_before_the_holder_asks_again() -> None:
@@ -52,3 +52,31 @@ def test_every_thread_gets_its_turn_and_none_overlap() -> None:
         thread.join(10)
     assert overlaps == 0
     assert sorted(turns) == sorted(list(range(4)) * 50)
+
+
+def test_background_work_waits_for_every_other_waiter() -> None:
+    lock = FairLock()
+    order: list[str] = []
+    asked = {name: threading.Event() for name in ("refit", "retrain")}
+
+    def refit() -> None:
+        with background():
+            asked["refit"].set()
+            with lock:
+                order.append("refit")
+
+    def retrain() -> None:
+        asked["retrain"].set()
+        with lock:
+            order.append("retrain")
+
+    with lock:
+        threads = []
+        for name, target in (("refit", refit), ("retrain", retrain)):
+            threads.append(threading.Thread(target=target))
+            threads[-1].start()
+            asked[name].wait(5)
+            time.sleep(0.05)  # the refit asks first and waits
+    for thread in threads:
+        thread.join(5)
+    assert order == ["retrain", "refit"]
