@@ -138,15 +138,15 @@ def test_stacked_scores_equal_each_memorys_cosine(
 
 
 def test_readouts_follow_the_profile_and_a_changed_profile_is_refused(
-    profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
+    profile: SensorProfile,
+    fitted: ScanHDRecommender,
+    train_set: Embeddings,
+    test_set: Embeddings,
 ) -> None:
-    fitted = ScanHDRecommender(profile, dim=4096, epochs=10)  # by driver, the default
-    fitted.fit(train_set.images, train_set.texts, train_set.targets)
+    # The fixture reads by driver, the default (its seven update-weight columns, one per
+    # memory view, are checked in test_partial_fit_from_scratch_then_more).
     accuracy = (fitted.predict(test_set.images, test_set.texts) == test_set.targets).mean(axis=0)
     assert accuracy.min() > 0.9, accuracy
-    # One column of update weights per memory view: the observation readouts have two.
-    weights = fitted.partial_fit(test_set.images, test_set.texts, test_set.targets)
-    assert weights.shape == (len(test_set.targets), 7)
     assert [m.readout for m in fitted.memories_] == [
         "instruction",
         "instruction",
@@ -155,7 +155,8 @@ def test_readouts_follow_the_profile_and_a_changed_profile_is_refused(
         "observation",
     ]
     whole = ScanHDRecommender(profile, dim=1024, epochs=0, readouts="whole")
-    whole.partial_fit(train_set.images, train_set.texts, train_set.targets)
+    weights = whole.partial_fit(train_set.images, train_set.texts, train_set.targets)
+    assert weights.shape == (len(train_set.targets), 5)
     assert {m.readout for m in whole.memories_} == {"whole"}
     # A profile edited to say the photo decides the sampling frequency would read the saved
     # class hypervectors through other segments than they were trained on.
