@@ -34,7 +34,8 @@ from scanhd.evaluation import EvaluationConfig, build_report, evaluate, write_re
 from scanhd.hd.encoding import BINDINGS
 from scanhd.images import read_image
 from scanhd.profile import DEFAULT_PROFILE, load_profile
-from scanhd.training import TrainingConfig, embed_dataset
+from scanhd.recommender import ENCODINGS
+from scanhd.training import TrainingConfig, annotate_dataset, embed_dataset
 from scanhd.validation import check_instruction
 
 DEFAULT_DATA_DIR = "var"
@@ -88,6 +89,13 @@ def _parser() -> argparse.ArgumentParser:
         type=float,
         default=defaults.unknown_penalty,
         help="score an unseen configuration pays in the joint decoding (0: each parameter alone)",
+    )
+    training.add_argument(
+        "--encoding",
+        choices=ENCODINGS,
+        default=defaults.encoding,
+        help="read the intent slots, object and surface and encode those (slots), or project "
+        "the embeddings themselves (projection)",
     )
     training.add_argument(
         "--readouts",
@@ -171,6 +179,7 @@ def _train(arguments: argparse.Namespace) -> None:
         binding=arguments.binding,
         unknown_penalty=arguments.unknown_penalty,
         readouts=arguments.readouts,
+        encoding=arguments.encoding,
         learning_rate=arguments.learning_rate,
         margin=arguments.margin,
         epochs=arguments.epochs,
@@ -200,7 +209,8 @@ def _evaluate(arguments: argparse.Namespace) -> None:
     )
     cache = EmbeddingCache(arguments.data_dir / "embeddings", encoder)
     images, texts = embed_dataset(dataset, cache, progress=not arguments.quiet)
-    features = Features(images, texts, tuple(dataset.column("instruction")))
+    annotations = annotate_dataset(dataset, encoder, cache)
+    features = Features(images, texts, tuple(dataset.column("instruction")), annotations)
     config = QUICK_EVALUATION if arguments.quick else EvaluationConfig()
     config = replace(config, seeds=arguments.seeds)
     raw = evaluate(dataset, features, profile, config, progress=not arguments.quiet)

@@ -33,8 +33,10 @@ from flywheel.store.models import Contribution, RetrainJob, Sample, utc_now
 from flywheel.store.photos import PhotoStore
 from scanhd import artifact
 from scanhd.encoders.base import Encoder, FloatArray
+from scanhd.intent.annotations import Annotations
 from scanhd.profile import SensorProfile
 from scanhd.recommender import ScanHDRecommender
+from scanhd.training import annotate
 
 logger = logging.getLogger("scanhd.retrain")
 
@@ -65,6 +67,7 @@ class Batch:
     images: FloatArray
     texts: FloatArray
     targets: np.ndarray
+    annotations: Annotations
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -265,7 +268,7 @@ class Retrainer:
             return None, {"learned": 0, "unlearned": 0, "needs_full_retrain": 0}, []
         # The parent's hyperparameters, as an artifact rebuilds a recommender from them.
         candidate = ScanHDRecommender(self._profile, **parent.hyperparameters())
-        candidate.fit(data.images, data.texts, data.targets)
+        candidate.fit(data.images, data.texts, data.targets, data.annotations)
         candidate.review_thresholds_ = parent.review_thresholds_
         changes = {"learned": len(data), "unlearned": 0, "needs_full_retrain": 0}
         return candidate, changes, [(sid, "learned", None) for sid in data.ids]
@@ -288,10 +291,17 @@ class Retrainer:
             rows = list(session.scalars(select(Sample).where(*conditions).order_by(Sample.id)))
             images = image_embeddings(session, rows, self._encoder, self._photos)
         texts = text_embeddings(self._encoder, [row.instruction for row in rows], self._texts)
+        annotations = annotate(
+            [row.slots for row in rows],
+            [row.object_id for row in rows],
+            [(row.attributes or {}).get("surface") for row in rows],
+            self._encoder,
+            lambda phrases: text_embeddings(self._encoder, phrases, self._texts),
+        )
         targets = np.asarray(
             [list(self._profile.encode(row.parameters).values()) for row in rows], dtype=np.int64
         ).reshape(len(rows), len(self._profile.parameters))
-        return Batch([row.id for row in rows], images, texts, targets)
+        return Batch([row.id for row in rows], images, texts, targets, annotations)
 
     def _right(self, recommender: ScanHDRecommender, holdout: Batch) -> Shares:
         """Per held-out sample, the percentage of its parameters answered right ``(n,)``.

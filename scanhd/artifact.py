@@ -150,8 +150,10 @@ def load(
         )
     # A model saved before the photo offsets existed projected through zero, one saved before
     # the joint decoding decoded each parameter on its own, and one saved before the readouts
-    # read every memory from the whole hypervector.
+    # read every memory from the whole hypervector; one saved before the slots encoding
+    # projected the embeddings.
     hyper = {
+        "encoding": "projection",
         "image_offset": 0.0,
         "unknown_penalty": 0.0,
         "readouts": "whole",

@@ -29,10 +29,18 @@ from scanhd.hd.encoding import (
 from scanhd.hd.memory import DEFAULT_MARGIN, AssociativeMemory
 from scanhd.hd.ops import FloatArray
 from scanhd.hd.readout import READOUTS, Readout, ReadoutMemory
+from scanhd.intent.annotations import Annotations
+from scanhd.intent.encoder import IntentEncoder
 from scanhd.profile import Driver, Level, SensorProfile
 
 IntArray = NDArray[np.int64]
 
+Encoding = Literal["slots", "projection"]
+ENCODINGS: tuple[Encoding, ...] = ("slots", "projection")
+DEFAULT_ENCODING: Encoding = "slots"
+"""On validation keys carved from the training side of the default world (seeds 0-2) the slots
+encoding gave 87.2 average and 63.6 all-five Exact where the projection encoding gave 73.5
+and 38.7 (the evaluation report's choices table)."""
 Readouts = Literal["by_driver", "whole"]
 READOUT_OF_DRIVER: dict[Driver, Readout] = {
     "instruction": "instruction",
@@ -97,7 +105,13 @@ class ScanHDRecommender:
             parameter on its own.
         readouts: ``by_driver`` reads each parameter's memory from the segments its profile's
             ``driven_by`` names (:data:`READOUT_OF_DRIVER`); ``whole`` reads every memory from
-            the whole hypervector.
+            the whole hypervector. The slots encoding always reads the whole hypervector.
+        encoding: ``slots`` reads the intent slots, the object and the surface from the
+            embeddings and encodes them as role-filler hypervectors
+            (:class:`~scanhd.intent.encoder.IntentEncoder`; training needs annotations);
+            ``projection`` projects the embeddings themselves
+            (:class:`~scanhd.hd.encoding.BindingEncoder`, which ``binding``,
+            ``unimodal_share`` and ``image_offset`` configure).
     """
 
     def __init__(
@@ -115,6 +129,7 @@ class ScanHDRecommender:
         modalities: Literal["both", "image", "text"] = "both",
         unknown_penalty: float = DEFAULT_UNKNOWN_PENALTY,
         readouts: Readouts = DEFAULT_READOUTS,
+        encoding: Encoding = DEFAULT_ENCODING,
     ) -> None:
         self.profile = profile
         self.dim = dim
@@ -129,6 +144,7 @@ class ScanHDRecommender:
         self.modalities = modalities
         self.unknown_penalty = unknown_penalty
         self.readouts = readouts
+        self.encoding = encoding
 
     def hyperparameters(self) -> dict[str, Any]:
         """Everything :meth:`__init__` took but the profile, JSON-ready."""
@@ -145,57 +161,88 @@ class ScanHDRecommender:
             "modalities": self.modalities,
             "unknown_penalty": self.unknown_penalty,
             "readouts": self.readouts,
+            "encoding": self.encoding,
         }
 
     def fit(
-        self, image_embeddings: FloatArray, text_embeddings: FloatArray, targets: IntArray
+        self,
+        image_embeddings: FloatArray,
+        text_embeddings: FloatArray,
+        targets: IntArray,
+        annotations: Annotations | None = None,
     ) -> ScanHDRecommender:
-        """Reset and train. ``(n, d_o)``, ``(n, d_t)``, ``(n, P)`` level indices -> self."""
-        self._initialise(image_embeddings, text_embeddings)
-        hypervectors = self._learn(image_embeddings, text_embeddings, targets)[0]
+        """Reset and train. ``(n, d_o)``, ``(n, d_t)``, ``(n, P)`` level indices -> self.
+
+        The slots encoding learns its readers from ``annotations`` of the same ``n`` samples.
+        """
+        hypervectors = self._initialise(image_embeddings, text_embeddings, annotations)
+        self._learn(hypervectors, targets)
         for k, memory in enumerate(self.memories_):
             memory.refine(hypervectors, np.asarray(targets)[:, k], self.epochs)
         self._stack()
         return self
 
     def partial_fit(
-        self, image_embeddings: FloatArray, text_embeddings: FloatArray, targets: IntArray
+        self,
+        image_embeddings: FloatArray,
+        text_embeddings: FloatArray,
+        targets: IntArray,
+        annotations: Annotations | None = None,
     ) -> FloatArray:
         """Single adaptive pass over new samples, keeping what was learned before.
 
-        On an unfitted model the standardisation is learned from these samples first.
+        On an unfitted model the encoder is fitted on these samples first (with
+        ``annotations`` for the slots encoding); a fitted model's encoder stays as it is.
         Returns the recorded update weights ``(n, W)``, one column per view of every memory in
         profile order (``W = P`` when every parameter reads the whole hypervector; see
         :meth:`~scanhd.hd.readout.ReadoutMemory.partial_fit`).
         """
         if not hasattr(self, "memories_"):
-            self._initialise(image_embeddings, text_embeddings)
-        weights = self._learn(image_embeddings, text_embeddings, targets)[1]
+            self._initialise(image_embeddings, text_embeddings, annotations)
+        weights = self._learn(self.encoder_.transform(image_embeddings, text_embeddings), targets)
         self._stack()
         return weights
 
-    def _initialise(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> None:
+    def _initialise(
+        self,
+        image_embeddings: FloatArray,
+        text_embeddings: FloatArray,
+        annotations: Annotations | None,
+    ) -> FloatArray:
+        """Fit the encoder and reset the memories; -> the training hypervectors ``(n, D)``."""
+        if self.encoding not in ENCODINGS:
+            raise ValueError(f"encoding must be one of {ENCODINGS}, not {self.encoding!r}")
         if not self.unknown_penalty >= 0:
             raise ValueError(f"unknown_penalty must be 0 or more, not {self.unknown_penalty!r}")
         if self.readouts not in ("by_driver", "whole"):
             raise ValueError(f"readouts must be by_driver or whole, not {self.readouts!r}")
         self.encoder_ = self._encoder()
-        self.encoder_.fit(image_embeddings, text_embeddings)
+        if isinstance(self.encoder_, IntentEncoder):
+            if annotations is None:
+                raise ValueError(
+                    "the slots encoding learns to read the intent slots, the object and the "
+                    "surface: training needs the samples' annotations"
+                )
+            hypervectors = self.encoder_.fit_transform(
+                image_embeddings, text_embeddings, annotations
+            )
+        else:
+            hypervectors = self.encoder_.fit(image_embeddings, text_embeddings).transform(
+                image_embeddings, text_embeddings
+            )
         self.memories_ = self._memories()
         self.review_thresholds_ = np.zeros(len(self.memories_), dtype=np.float32)
         self.configurations_ = self._configuration_set()
+        return hypervectors
 
-    def _learn(
-        self, image_embeddings: FloatArray, text_embeddings: FloatArray, targets: IntArray
-    ) -> tuple[FloatArray, FloatArray]:
-        """The single adaptive pass shared by fit and partial_fit: -> (hypervectors, weights)."""
-        hypervectors = self.encoder_.transform(image_embeddings, text_embeddings)
+    def _learn(self, hypervectors: FloatArray, targets: IntArray) -> FloatArray:
+        """The single adaptive pass shared by fit and partial_fit: -> the update weights."""
         targets = self._check_targets(targets, hypervectors)
         weights = np.concatenate(
             [m.partial_fit(hypervectors, targets[:, k]) for k, m in enumerate(self.memories_)], 1
         )
         self.configurations_.partial_fit(targets)
-        return hypervectors, weights
+        return weights
 
     def unlearn(
         self,
@@ -227,10 +274,15 @@ class ScanHDRecommender:
         """Per parameter, the cosine similarity to each level: ``(n, D)`` -> P x ``(n, k_p)``.
 
         One matrix product against the stacked query matrices of all memories gives every
-        score at once (see :meth:`~scanhd.hd.readout.ReadoutMemory.query_matrix`).
+        score at once, divided by each query's norm
+        (see :meth:`~scanhd.hd.readout.ReadoutMemory.query_matrix`).
         """
         self._check_fitted()
-        stacked = hypervectors @ self._stacked.T
+        # The query matrices give cosines for queries of a bipolar hypervector's norm sqrt(D);
+        # a slots hypervector has its own norm, by which its products are divided.
+        norms = np.linalg.norm(hypervectors, axis=1, keepdims=True)
+        scale = np.float32(np.sqrt(self.dim)) / np.maximum(norms, np.float32(1e-12))
+        stacked = (hypervectors @ self._stacked.T) * scale
         return [stacked[:, part] for part in self._parts]
 
     def scores(self, image_embeddings: FloatArray, text_embeddings: FloatArray) -> list[FloatArray]:
@@ -351,7 +403,9 @@ class ScanHDRecommender:
         self._stack()
         return self
 
-    def _encoder(self) -> BindingEncoder:
+    def _encoder(self) -> BindingEncoder | IntentEncoder:
+        if self.encoding == "slots":
+            return IntentEncoder(self.dim, self.seed, self.modalities)
         return BindingEncoder(
             self.dim,
             self.binding,
@@ -380,10 +434,15 @@ class ScanHDRecommender:
                     seed=self.seed + k,
                 ),
                 segments,
-                READOUT_OF_DRIVER[spec.driven_by] if self.readouts == "by_driver" else "whole",
+                self._readout(spec.driven_by),
             )
             for k, spec in enumerate(self.profile.parameters)
         ]
+
+    def _readout(self, driver: Driver) -> Readout:
+        if self.encoding == "projection" and self.readouts == "by_driver":
+            return READOUT_OF_DRIVER[driver]
+        return "whole"
 
     def _readout_codes(self) -> IntArray:
         """Each memory's readout as its index in :data:`~scanhd.hd.readout.READOUTS` ``(P,)``."""

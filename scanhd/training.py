@@ -7,8 +7,11 @@ hyperparameters, keeping the calibrated margins.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
+
+import numpy as np
 
 from scanhd.dataset import MANIFEST, Dataset
 from scanhd.encoders.base import Encoder, FloatArray
@@ -22,11 +25,14 @@ from scanhd.hd.encoding import (
     Binding,
 )
 from scanhd.hd.memory import DEFAULT_MARGIN
+from scanhd.intent.annotations import PHRASE_SLOTS, READ_SLOTS, Annotations
 from scanhd.metrics import parameter_metrics
 from scanhd.profile import SensorProfile
 from scanhd.recommender import (
+    DEFAULT_ENCODING,
     DEFAULT_READOUTS,
     DEFAULT_REVIEW_PRECISION,
+    Encoding,
     Readouts,
     ScanHDRecommender,
 )
@@ -48,6 +54,7 @@ class TrainingConfig:
     seed: int = 0
     unknown_penalty: float = DEFAULT_UNKNOWN_PENALTY
     readouts: Readouts = DEFAULT_READOUTS
+    encoding: Encoding = DEFAULT_ENCODING
     validation_share: float = 0.1
     review_precision: float = DEFAULT_REVIEW_PRECISION
 
@@ -69,6 +76,7 @@ class TrainingConfig:
             seed=self.seed,
             unknown_penalty=self.unknown_penalty,
             readouts=self.readouts,
+            encoding=self.encoding,
         )
 
 
@@ -95,6 +103,40 @@ def embed_dataset(
     return images, texts
 
 
+def annotate(
+    slots: Sequence[Mapping[str, str] | None],
+    objects: Sequence[str | None],
+    surfaces: Sequence[str | None],
+    encoder: Encoder,
+    embed_texts: Callable[[Sequence[str]], FloatArray],
+) -> Annotations:
+    """The annotations of ``n`` samples, with the phrases of their phrase slots embedded by
+    ``embed_texts`` (the encoder's, or a cache of it)."""
+    values = {
+        name: [None if row is None else row.get(name) for row in slots] for name in READ_SLOTS
+    }
+    phrases = sorted({v for name in PHRASE_SLOTS for v in values[name] if v is not None})
+    embedded = embed_texts(phrases) if phrases else np.zeros((0, encoder.text_dim), np.float32)
+    return Annotations(
+        values,
+        list(objects),
+        list(surfaces),
+        dict(zip(phrases, embedded, strict=True)),
+        tuple(getattr(encoder, "text_blocks", (encoder.text_dim,))),
+    )
+
+
+def annotate_dataset(dataset: Dataset, encoder: Encoder, cache: EmbeddingCache) -> Annotations:
+    """:func:`annotate` for every sample of a dataset in the manifest format."""
+    return annotate(
+        [sample.slots for sample in dataset],
+        dataset.column("object"),
+        dataset.column("surface"),
+        encoder,
+        cache.embed_texts,
+    )
+
+
 def train(
     dataset: Dataset,
     profile: SensorProfile,
@@ -106,11 +148,15 @@ def train(
 ) -> TrainingResult:
     """Train on ``dataset`` and return the recommender with its validation report."""
     images, texts = embed_dataset(dataset, cache, progress=progress)
+    annotations = annotate_dataset(dataset, encoder, cache)
     train_rows, validation_rows = key_split(
         dataset.column("key"), config.validation_share, config.seed
     )
     probe = config.recommender(profile).fit(
-        images[train_rows], texts[train_rows], dataset.targets[train_rows]
+        images[train_rows],
+        texts[train_rows],
+        dataset.targets[train_rows],
+        annotations.select(train_rows),
     )
     thresholds = probe.calibrate(
         images[validation_rows],
@@ -123,7 +169,7 @@ def train(
         dataset.targets[validation_rows],
         probe.predict(images[validation_rows], texts[validation_rows]),
     )
-    final = config.recommender(profile).fit(images, texts, dataset.targets)
+    final = config.recommender(profile).fit(images, texts, dataset.targets, annotations)
     final.review_thresholds_ = thresholds
     metrics = {
         "validation": validation,

@@ -7,6 +7,8 @@ levels of the profile have no label to learn from; they are scored but never tra
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -49,5 +51,10 @@ def out_of_fold_scores(
 def fit_memories(
     profile: SensorProfile, embeddings: Embeddings, targets: IntArray, config: TrainingConfig
 ) -> ScanHDRecommender:
-    """Memories trained on ``n`` rows with valid ``(n, P)`` level indices."""
-    return config.recommender(profile).fit(embeddings.images, embeddings.texts, targets)
+    """Memories trained on ``n`` rows with valid ``(n, P)`` level indices.
+
+    They project the embeddings (the ``projection`` encoding): a check must not read the slots
+    through readers trained on the very labels it checks.
+    """
+    projected = replace(config, encoding="projection")
+    return projected.recommender(profile).fit(embeddings.images, embeddings.texts, targets)

@@ -18,6 +18,7 @@ import numpy as np
 
 from scanhd.errors import NotFittedError
 from scanhd.hd.ops import FloatArray
+from scanhd.intent.annotations import Annotations
 from scanhd.recommender import IntArray
 
 Modality = Literal["image", "text", "both"]
@@ -32,11 +33,14 @@ class Features:
         images: ``(n, d_o)`` float32 photo embeddings.
         texts: ``(n, d_t)`` float32 instruction embeddings.
         instructions: the ``n`` raw instruction strings.
+        annotations: the samples' slots, object and surface, for the methods that learn to
+            read them (training targets only; never looked at to predict).
     """
 
     images: FloatArray
     texts: FloatArray
     instructions: tuple[str, ...]
+    annotations: Annotations | None = None
 
     def __post_init__(self) -> None:
         n = len(self.instructions)
@@ -52,7 +56,10 @@ class Features:
     def select(self, rows: IntArray) -> Features:
         """The pairs at ``rows`` (a split's indices), in that order."""
         return Features(
-            self.images[rows], self.texts[rows], tuple(self.instructions[i] for i in rows)
+            self.images[rows],
+            self.texts[rows],
+            tuple(self.instructions[i] for i in rows),
+            None if self.annotations is None else self.annotations.select(rows),
         )
 
     def matrix(self, modality: Modality) -> FloatArray:

@@ -1,4 +1,5 @@
-"""The default encoder: MiniLM for instructions, the photometric descriptor for photos.
+"""The default encoder: MiniLM plus a lexical code for instructions, the photometric descriptor
+for photos.
 
 It needs no vision weights, runs on a CPU at a few milliseconds per photo and sees what the
 scanner settings depend on (the reflectance of the surface through the room light), where a
@@ -10,9 +11,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 from PIL import Image
 
 from scanhd.encoders.base import FloatArray
+from scanhd.encoders.lexical import DEFAULT_LEXICAL_DIM, LEXICAL_VERSION, lexical_features
 from scanhd.encoders.photometric import PhotometricDescriptor
 from scanhd.encoders.text import MiniLMTextEncoder
 
@@ -20,13 +23,16 @@ from scanhd.encoders.text import MiniLMTextEncoder
 class LiteEncoder:
     """:class:`~scanhd.encoders.base.Encoder` named ``lite``.
 
-    Photos -> ``(n, PhotometricDescriptor().dim)``; instructions -> ``(n, 384)``.
+    Photos -> ``(n, PhotometricDescriptor().dim)``; instructions -> ``(n, 384 + lexical_dim)``:
+    the MiniLM sentence embedding, then the instruction's lexical hypervector
+    (:func:`~scanhd.encoders.lexical.lexical_features`), each of unit norm.
 
     Args:
         text_model_dir: a sentence-transformers directory; the bundled MiniLM by default.
         text_batch_size: instructions per forward pass.
         text_threads: torch threads while embedding instructions; ``None`` keeps the process
             setting.
+        lexical_dim: dimensions of the lexical hypervector; 0 leaves it out.
     """
 
     def __init__(
@@ -35,7 +41,9 @@ class LiteEncoder:
         text_model_dir: str | Path | None = None,
         text_batch_size: int = 64,
         text_threads: int | None = 1,
+        lexical_dim: int = DEFAULT_LEXICAL_DIM,
     ) -> None:
+        self.lexical_dim = lexical_dim
         self.descriptor = PhotometricDescriptor()
         self.text = MiniLMTextEncoder(
             text_model_dir, batch_size=text_batch_size, threads=text_threads
@@ -51,10 +59,16 @@ class LiteEncoder:
 
     @property
     def text_dim(self) -> int:
-        return self.text.dim
+        return self.text.dim + self.lexical_dim
+
+    @property
+    def text_blocks(self) -> tuple[int, ...]:
+        """Widths of the parts of a text embedding: MiniLM, then the lexical hypervector."""
+        return (self.text.dim, self.lexical_dim) if self.lexical_dim else (self.text.dim,)
 
     def fingerprint(self) -> str:
-        return f"lite:{self.descriptor.version}:{self.text.fingerprint()}"
+        lexical = f":{LEXICAL_VERSION}-{self.lexical_dim}" if self.lexical_dim else ""
+        return f"lite:{self.descriptor.version}:{self.text.fingerprint()}{lexical}"
 
     def load(self) -> None:
         """Load the text model now rather than on the first instruction."""
@@ -65,5 +79,8 @@ class LiteEncoder:
         return self.descriptor.describe_batch(images)
 
     def encode_texts(self, texts: Sequence[str]) -> FloatArray:
-        """``(n,)`` instructions -> ``(n, 384)`` float32 with unit rows."""
-        return self.text.encode(texts)
+        """``(n,)`` instructions -> ``(n, text_dim)`` float32, each part of unit norm."""
+        semantic = self.text.encode(texts)
+        if not self.lexical_dim:
+            return semantic
+        return np.concatenate([semantic, lexical_features(texts, self.lexical_dim)], axis=1)

@@ -34,7 +34,9 @@ class ScanHDMethod:
 
     def fit(self, features: Features, targets: IntArray) -> ScanHDMethod:
         recommender = self.config.recommender(self.profile, self.modalities)
-        self.recommender_ = recommender.fit(features.images, features.texts, targets)
+        self.recommender_ = recommender.fit(
+            features.images, features.texts, targets, features.annotations
+        )
         return self
 
     def predict(self, features: Features) -> IntArray:
