@@ -114,6 +114,8 @@ class ScanHDRecommender:
             ``unimodal_share`` and ``image_offset`` configure).
     """
 
+    encoder_: BindingEncoder | IntentEncoder
+
     def __init__(
         self,
         profile: SensorProfile,
@@ -176,6 +178,24 @@ class ScanHDRecommender:
         The slots encoding learns its readers from ``annotations`` of the same ``n`` samples.
         """
         hypervectors = self._initialise(image_embeddings, text_embeddings, annotations)
+        return self._train(hypervectors, targets)
+
+    def fit_encoded(
+        self, encoder: IntentEncoder, hypervectors: FloatArray, targets: IntArray
+    ) -> ScanHDRecommender:
+        """Reset and train the memories on ``(n, D)`` hypervectors a fitted ``encoder`` made.
+
+        The evaluation's capacity check feeds the memories the true slots and surface this way
+        (:meth:`~scanhd.intent.encoder.IntentEncoder.encode_posteriors`).
+        """
+        if self.encoding != "slots":
+            raise ValueError("hypervectors of given posteriors need the slots encoding")
+        self.encoder_ = encoder
+        self._reset_memories()
+        return self._train(hypervectors, targets)
+
+    def _train(self, hypervectors: FloatArray, targets: IntArray) -> ScanHDRecommender:
+        """Single pass, then refinement epochs of every memory."""
         self._learn(hypervectors, targets)
         for k, memory in enumerate(self.memories_):
             memory.refine(hypervectors, np.asarray(targets)[:, k], self.epochs)
@@ -230,10 +250,13 @@ class ScanHDRecommender:
             hypervectors = self.encoder_.fit(image_embeddings, text_embeddings).transform(
                 image_embeddings, text_embeddings
             )
+        self._reset_memories()
+        return hypervectors
+
+    def _reset_memories(self) -> None:
         self.memories_ = self._memories()
         self.review_thresholds_ = np.zeros(len(self.memories_), dtype=np.float32)
         self.configurations_ = self._configuration_set()
-        return hypervectors
 
     def _learn(self, hypervectors: FloatArray, targets: IntArray) -> FloatArray:
         """The single adaptive pass shared by fit and partial_fit: -> the update weights."""

@@ -24,8 +24,9 @@ import numpy as np
 from scanhd.encoders.base import FloatArray
 
 DEFAULT_LEXICAL_DIM = 2048
-LEXICAL_VERSION = "words-bigrams-crc32-v1"
-"""Part of an encoder's fingerprint: another tokenisation or hash is another embedding."""
+LEXICAL_VERSION = "lex1"
+"""Part of an encoder's fingerprint (words and bigrams, CRC-32): another tokenisation or hash
+is another embedding."""
 _WORD = re.compile(r"[a-z0-9]+")
 
 

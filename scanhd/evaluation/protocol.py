@@ -38,12 +38,9 @@ from scanhd.training import TrainingConfig
 SPLITS = ("row", "position", "rotation", "lighting")
 CURVE_METHODS = ("scanhd", "early_fusion", "late_fusion", "text_lr", "obs_only", "rule_lookup")
 CHOICES: dict[str, dict[str, float | str]] = {
+    "projection encoding": {"encoding": "projection"},
     "margin 0.1": {"margin": 0.1},
-    # Readouts by driver read the unimodal segments, so without them every memory reads all.
-    "no unimodal dimensions (whole readouts)": {"unimodal_share": 0.0, "readouts": "whole"},
-    "no photo offsets": {"image_offset": 0.0},
     "independent decoding": {"unknown_penalty": 0.0},
-    "whole-hypervector readouts": {"readouts": "whole"},
 }
 """Alternatives to defaults of :class:`~scanhd.training.TrainingConfig`, each changing one of
 them (and the readouts where it leaves them nothing to read); the report sets them beside the
@@ -118,6 +115,7 @@ def evaluate(
     choices: dict[str, list[Run]] = defaultdict(list)
     objects, keys = dataset.column("object"), dataset.column("key")
     per_object: dict[str, list[IntArray]] = defaultdict(list)
+    breakdown: dict[str, dict[str, list[dict[str, Any]]]] = defaultdict(lambda: defaultdict(list))
     sides = {
         (split, seed): split_rows(dataset, split, seed, config.test_share)
         for split in SPLITS
@@ -135,9 +133,10 @@ def evaluate(
             )
             train, test = train[inner_train], train[inner_validation]
             if kind == "binding":
-                training = replace(training, binding=detail)  # type: ignore[arg-type]
+                # The binding forms combine the embeddings' projections.
+                training = replace(training, binding=detail, encoding="projection")  # type: ignore[arg-type]
             else:
-                training = replace(training, **CHOICES[detail])  # type: ignore[arg-type]
+                training = replace(training, **CHOICES.get(detail, {}))  # type: ignore[arg-type]
         if kind == "curve" and float(detail) == 1.0:
             # The whole training side is the row split itself, fitted just before for this seed.
             run = splits["row"][method][-1]
@@ -145,6 +144,9 @@ def evaluate(
             run = _run(method, profile, training, seed, dataset, features, train, test)
         if kind == "split":
             splits[split][method].append(run)
+            if split == "row":
+                for group, metrics in _breakdown(dataset, profile, train, test, run).items():
+                    breakdown[method][group].append(metrics)
             if split == "row" and method == "scanhd":
                 for row, prediction in zip(test, run.predictions, strict=True):
                     per_object[objects[row]].append(prediction == dataset.targets[row])
@@ -160,14 +162,35 @@ def evaluate(
         "splits": splits,
         "curve": curve,
         "bindings": bindings,
-        # The default binding's runs are the default configuration on the same validation keys.
-        "choices": {"default": bindings[config.training.binding], **choices},
+        "choices": {"default": choices.pop("default"), **choices},
+        "breakdown": breakdown,
         "per_object": {
             name: 100.0 * np.mean(np.stack(rows), axis=0) for name, rows in per_object.items()
         },
         "sides": {
             split: [len(sides[(split, s)][0]) for s in range(config.seeds)] for split in SPLITS
         },
+    }
+
+
+BREAKDOWN_GROUPS = ("lighting full", "lighting side", "lighting dark", "unseen target name")
+
+
+def _breakdown(
+    dataset: Dataset, profile: SensorProfile, train: IntArray, test: IntArray, run: Run
+) -> dict[str, dict[str, Any]]:
+    """A run's metrics on the test views of each lighting, and on the test keys whose target
+    name no training key uses."""
+    lighting = np.array(dataset.column("lighting"))[test]
+    names = [sample.slots["target"] for sample in dataset.samples]
+    trained = {names[i] for i in train}
+    masks = {f"lighting {level}": lighting == level for level in ("full", "side", "dark")}
+    masks["unseen target name"] = np.array([names[i] not in trained for i in test])
+    truth = dataset.targets[test]
+    return {
+        group: parameter_metrics(profile, truth[mask], run.predictions[mask])
+        for group, mask in masks.items()
+        if mask.any()
     }
 
 
@@ -183,7 +206,7 @@ def _plan(config: EvaluationConfig) -> Iterator[tuple[str, str, int, str, str]]:
                     yield "curve", "row", seed, method, f"{fraction:g}"
         for binding in BINDINGS:
             yield "binding", "row", seed, "scanhd", binding
-        for choice in CHOICES:
+        for choice in ("default", *CHOICES):
             yield "choice", "row", seed, "scanhd", choice
 
 

@@ -23,7 +23,7 @@ matplotlib.use("Agg")  # files only; no display on a plant server
 import matplotlib.pyplot as plt
 import numpy as np
 
-from scanhd.evaluation.protocol import SPLITS, summarise
+from scanhd.evaluation.protocol import BREAKDOWN_GROUPS, SPLITS, summarise
 from scanhd.profile import SensorProfile
 
 ABLATION = ("scanhd", "scanhd_text_only", "scanhd_obs_only")
@@ -45,11 +45,24 @@ def build_report(
         },
         "bindings": {binding: summarise(runs) for binding, runs in raw["bindings"].items()},
         "choices": {choice: summarise(runs) for choice, runs in raw["choices"].items()},
+        "breakdown": {
+            method: {group: _summarise_metrics(runs) for group, runs in groups.items()}
+            for method, groups in raw.get("breakdown", {}).items()
+        },
         "per_object": {
             name: dict(zip(profile.names, map(float, values), strict=True))
             for name, values in sorted(raw["per_object"].items())
         },
         "training_samples": raw["sides"],
+    }
+
+
+def _summarise_metrics(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Mean and std over seeds of every parameter's Exact, the average and all-five Exact."""
+    return {
+        name: [round(float(np.mean(v)), 4), round(float(np.std(v)), 4)]
+        for name in runs[0]
+        for v in [[run[name]["exact"] for run in runs]]
     }
 
 
@@ -93,28 +106,32 @@ def markdown(report: dict[str, Any], profile: SensorProfile, plots: Sequence[str
         "",
         *_ablation_table(row, profile),
         "",
-        "## Binding forms (validation keys carved from the training side)",
+        "## Table 4. Row-random split by lighting and on unseen target names (average Exact / "
+        "all-five Exact)",
+        "",
+        "`unseen target name`: the test keys whose target region no training key names. "
+        "Reference rows: `scanhd_oracle_features` feeds ScanHD's memories, readouts and "
+        "decoding the true slots and surface (one-hot) instead of embeddings, a check of what "
+        "the memories can hold; `ceiling_true_fields` is the learnable ceiling, the most "
+        "specific consistent lookup of the training keys' levels over the true slots and "
+        "surface (a region no training key names leaves its size unknown).",
+        "",
+        *_breakdown_table(report.get("breakdown", {})),
+        "",
+        "## Binding forms of the projection encoding (validation keys carved from the training "
+        "side)",
         "",
         *_binding_table(report["bindings"], report.get("default_binding")),
         "",
         "## Training choices (the same validation keys)",
         "",
-        "What moved ScanHD from its first defaults: each row below changes one default back to "
-        "its runner-up on the validation keys. The unimodal dimensions (a quarter of D for the "
-        "instruction alone, a quarter for the photo alone) let a memory follow the instruction "
-        "where the photo does not matter (sampling frequency, measurement range); the wider "
-        "refinement margin (0.15) keeps sharpening boundaries that the training keys already "
-        "satisfy. The refinement also pushes away every rival within the margin, not only the "
-        "strongest. The photo's sign projection goes through random thresholds (scale 0.5), "
-        "which pins part of its dimensions and weighs the photo a little less against the "
-        "instruction. The configuration is decoded jointly (the one of the largest summed "
-        "similarity, one that training has not shown paying 0.03), so that evidence on one "
-        "parameter settles another that depends on the same surface or detail: that lifts "
-        "all-five Exact most. Each memory reads the segments that decide its parameter "
-        "(readouts by driver): the exposure time and the light intensity fuse a memory on the "
-        "instruction alone with one on the photo alone, and the sampling frequency and the "
-        "measurement range leave out the photo alone; whole-hypervector readouts, every memory "
-        "on all of it, were the default before.",
+        "Each row changes one default of the training configuration on the validation keys. "
+        "The default reads the intent slots (coverage, detail, target region), the object and "
+        "the target's surface from the embeddings and encodes them as role-filler hypervectors "
+        "with pair bindings (the slots encoding); `projection encoding` is the earlier "
+        "default, a random-projection sign encoding of the embeddings themselves with readouts "
+        "by driver. The refinement margin is 0.15; the configuration is decoded jointly, one "
+        "that training has not shown paying 0.03.",
         "",
         *_choice_table(report["choices"]),
         "",
@@ -190,6 +207,22 @@ def _ablation_table(row: dict[str, Any], profile: SensorProfile) -> list[str]:
         if method in row:
             cells = [_pm(row[method][name]["exact"]) for name in names]
             lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _breakdown_table(breakdown: dict[str, Any]) -> list[str]:
+    if not breakdown:
+        return ["(not measured)"]
+    groups = list(BREAKDOWN_GROUPS)
+    lines = ["| method | " + " | ".join(groups) + " |", "|---|" + "---|" * len(groups)]
+    for method, by_group in breakdown.items():
+        cells = [
+            f"{_pm(by_group[g]['average'])} / {_pm(by_group[g]['all_five'])}"
+            if g in by_group
+            else "-"
+            for g in groups
+        ]
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
     return lines
 
 

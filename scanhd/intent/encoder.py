@@ -45,7 +45,12 @@ class IntentEncoder:
         self.reader_ = IntentReader(modalities=self.modalities).fit(
             image_embeddings, text_embeddings, annotations
         )
-        self.slots_ = SlotEncoder(self.dim, seed=self.seed).fit(self.reader_.sizes())
+        return self.fit_codebooks(self.reader_.sizes())
+
+    def fit_codebooks(self, sizes: Mapping[str, int]) -> IntentEncoder:
+        """Draw the codebooks for vocabularies of ``sizes`` without readers: such an encoder only
+        encodes given posteriors (:meth:`encode_posteriors`)."""
+        self.slots_ = SlotEncoder(self.dim, seed=self.seed).fit(sizes)
         return self
 
     def fit_transform(
