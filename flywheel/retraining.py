@@ -268,7 +268,13 @@ class Retrainer:
             return None, {"learned": 0, "unlearned": 0, "needs_full_retrain": 0}, []
         # The parent's hyperparameters, as an artifact rebuilds a recommender from them.
         candidate = ScanHDRecommender(self._profile, **parent.hyperparameters())
-        candidate.fit(data.images, data.texts, data.targets, data.annotations)
+        if candidate.encoding == "slots" and not data.annotations.readable:
+            # Samples without slots, objects or surfaces teach no reader: the memories are
+            # retrained on what the parent's readers read.
+            hypervectors = parent.encoder_.transform(data.images, data.texts)
+            candidate.fit_encoded(parent.encoder_, hypervectors, data.targets)
+        else:
+            candidate.fit(data.images, data.texts, data.targets, data.annotations)
         candidate.review_thresholds_ = parent.review_thresholds_
         changes = {"learned": len(data), "unlearned": 0, "needs_full_retrain": 0}
         return candidate, changes, [(sid, "learned", None) for sid in data.ids]

@@ -181,15 +181,20 @@ class ScanHDRecommender:
         return self._train(hypervectors, targets)
 
     def fit_encoded(
-        self, encoder: IntentEncoder, hypervectors: FloatArray, targets: IntArray
+        self,
+        encoder: BindingEncoder | IntentEncoder,
+        hypervectors: FloatArray,
+        targets: IntArray,
     ) -> ScanHDRecommender:
         """Reset and train the memories on ``(n, D)`` hypervectors a fitted ``encoder`` made.
 
-        The evaluation's capacity check feeds the memories the true slots and surface this way
-        (:meth:`~scanhd.intent.encoder.IntentEncoder.encode_posteriors`).
+        The encoder is kept as it is: a retrain on samples its readers cannot learn from (no
+        annotations) keeps the parent's, and the evaluation's capacity check feeds the memories
+        the true slots and surface (:meth:`~scanhd.intent.encoder.IntentEncoder.encode_posteriors`).
         """
-        if self.encoding != "slots":
-            raise ValueError("hypervectors of given posteriors need the slots encoding")
+        expected = IntentEncoder if self.encoding == "slots" else BindingEncoder
+        if not isinstance(encoder, expected):
+            raise ValueError(f"the {self.encoding} encoding needs a {expected.__name__}")
         self.encoder_ = encoder
         self._reset_memories()
         return self._train(hypervectors, targets)

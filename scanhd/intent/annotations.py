@@ -54,6 +54,12 @@ class Annotations:
     def __len__(self) -> int:
         return len(self.objects)
 
+    @property
+    def readable(self) -> bool:
+        """Whether every field has a value on some sample, so that every reader can learn."""
+        columns = [*(self.slots[name] for name in READ_SLOTS), self.objects, self.surfaces]
+        return all(any(value is not None for value in column) for column in columns)
+
     def select(self, rows: Sequence[int] | np.ndarray) -> Annotations:
         """The annotations of ``rows``, in that order."""
         indices = [int(row) for row in rows]

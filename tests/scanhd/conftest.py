@@ -3,6 +3,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from .intent_world import IntentWorld, make_intent_world
+
 
 @dataclass(frozen=True)
 class Embeddings:
@@ -48,3 +50,8 @@ def train_set() -> Embeddings:
 @pytest.fixture(scope="session")
 def test_set() -> Embeddings:
     return make_embeddings(500, seed=2)
+
+
+@pytest.fixture(scope="session")
+def intent_world() -> IntentWorld:
+    return make_intent_world()

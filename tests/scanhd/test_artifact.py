@@ -11,15 +11,16 @@ from scanhd.profile import SensorProfile, parse_profile
 from scanhd.recommender import ScanHDRecommender
 
 from .conftest import Embeddings
+from .intent_world import IntentWorld
 
 
 @pytest.fixture(scope="module")
 def saved(
     tmp_path_factory: pytest.TempPathFactory, profile: SensorProfile, train_set: Embeddings
 ) -> tuple[Path, ScanHDRecommender]:
-    model = ScanHDRecommender(profile, dim=1024, binding="both", seed=11, epochs=3).fit(
-        train_set.images, train_set.texts, train_set.targets
-    )
+    model = ScanHDRecommender(
+        profile, encoding="projection", dim=1024, binding="both", seed=11, epochs=3
+    ).fit(train_set.images, train_set.texts, train_set.targets)
     path = tmp_path_factory.mktemp("models") / "model.scanhd"
     artifact.save(path, model, manifest_of(model, len(train_set.targets)))
     return path, model
@@ -162,9 +163,9 @@ def test_a_model_saved_before_the_readouts_reads_the_whole_hypervector(
     train_set: Embeddings,
     test_set: Embeddings,
 ) -> None:
-    whole = ScanHDRecommender(profile, dim=1024, epochs=3, readouts="whole").fit(
-        train_set.images, train_set.texts, train_set.targets
-    )
+    whole = ScanHDRecommender(
+        profile, encoding="projection", dim=1024, epochs=3, readouts="whole"
+    ).fit(train_set.images, train_set.texts, train_set.targets)
     artifact.save(tmp_path / "whole.scanhd", whole, manifest_of(whole, len(train_set.targets)))
     rewrite(tmp_path / "whole.scanhd", tmp_path / "older.scanhd", {"readouts": None}, "readouts")
     loaded = artifact.load(tmp_path / "older.scanhd").recommender
@@ -182,3 +183,38 @@ def test_a_model_saved_before_the_readouts_reads_the_whole_hypervector(
     )
     with pytest.raises(ArtifactError, match="reads its memories as"):
         artifact.load(tmp_path / "misread.scanhd")
+
+
+def test_a_model_saved_before_the_slots_encoding_loads_as_the_projection_it_was(
+    saved: tuple[Path, ScanHDRecommender], tmp_path: Path, test_set: Embeddings
+) -> None:
+    path, model = saved
+    rewrite(path, tmp_path / "older.scanhd", {"encoding": None}, "no array is dropped")
+    loaded = artifact.load(tmp_path / "older.scanhd").recommender
+    assert loaded.encoding == "projection"
+    np.testing.assert_array_equal(
+        loaded.predict(test_set.images, test_set.texts),
+        model.predict(test_set.images, test_set.texts),
+    )
+    # Read as the slots encoding, its projection arrays mean nothing: refused, not misread.
+    rewrite(path, tmp_path / "misread.scanhd", {"encoding": "slots"}, "no array is dropped")
+    with pytest.raises(ArtifactError, match="arrays do not fit"):
+        artifact.load(tmp_path / "misread.scanhd")
+
+
+def test_a_slots_model_round_trips_with_its_readers(
+    tmp_path: Path, profile: SensorProfile, intent_world: IntentWorld
+) -> None:
+    world = intent_world
+    model = ScanHDRecommender(profile, dim=1024, epochs=3).fit(
+        world.images, world.texts, world.targets, world.annotations
+    )
+    artifact.save(tmp_path / "slots.scanhd", model, manifest_of(model, len(world.targets)))
+    loaded = artifact.load(tmp_path / "slots.scanhd").recommender
+    assert loaded.encoding == "slots"
+    for before, after in zip(
+        model.scores(world.images, world.texts),
+        loaded.scores(world.images, world.texts),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(before, after)

@@ -12,6 +12,7 @@ import pytest
 from PIL import Image
 
 from scanhd.encoders import Encoder, LiteEncoder, MiniLMTextEncoder, build_encoder
+from scanhd.encoders.lexical import DEFAULT_LEXICAL_DIM, LEXICAL_VERSION, lexical_features
 from scanhd.encoders.photometric import VERSION
 from scanhd.encoders.text import MINILM_DIM, bundled_model_dir
 from scanhd.errors import EncoderUnavailableError
@@ -149,20 +150,24 @@ def test_lite_encoder_fulfils_the_encoder_protocol(minilm: MiniLMTextEncoder) ->
     encoder = LiteEncoder()
     assert isinstance(encoder, Encoder)
     assert encoder.name == "lite"
-    assert encoder.text_dim == MINILM_DIM
+    assert encoder.text_dim == MINILM_DIM + DEFAULT_LEXICAL_DIM
+    assert encoder.text_blocks == (MINILM_DIM, DEFAULT_LEXICAL_DIM)
     photos = [Image.new("RGB", (640, 480), (90, 100, 110)), Image.new("RGB", (64, 48), "white")]
     images = encoder.encode_images(photos)
     assert images.shape == (2, encoder.image_dim)
     assert images.dtype == np.float32
     texts = encoder.encode_texts([SOLDER, GAUGE])
-    np.testing.assert_allclose(texts, minilm.encode([SOLDER, GAUGE]), atol=1e-6)
+    np.testing.assert_allclose(texts[:, :MINILM_DIM], minilm.encode([SOLDER, GAUGE]), atol=1e-6)
+    np.testing.assert_array_equal(texts[:, MINILM_DIM:], lexical_features([SOLDER, GAUGE]))
+    assert "lex1-2048" in encoder.fingerprint()
+    assert LiteEncoder(lexical_dim=0).text_dim == MINILM_DIM
 
 
 def test_lite_fingerprint_combines_descriptor_version_and_text_model(
     minilm: MiniLMTextEncoder,
 ) -> None:
     fingerprint = LiteEncoder().fingerprint()
-    assert fingerprint == f"lite:{VERSION}:{minilm.fingerprint()}"
+    assert fingerprint == f"lite:{VERSION}:{minilm.fingerprint()}:{LEXICAL_VERSION}-2048"
     assert fingerprint == build_encoder("lite").fingerprint()
 
 

@@ -108,8 +108,8 @@ def test_every_choice_changes_one_default_and_is_fitted_each_seed() -> None:
     defaults = asdict(TrainingConfig())
     for changes in CHOICES.values():
         assert all(name in defaults and defaults[name] != v for name, v in changes.items())
-        # One change each; the readouts only ride along with the segments they read.
-        assert len(changes) == 1 or set(changes) == {"unimodal_share", "readouts"}
+        assert len(changes) == 1
     plan = list(_plan(EvaluationConfig(seeds=2)))
     fitted = [(seed, detail) for kind, _, seed, _, detail in plan if kind == "choice"]
-    assert fitted == [(seed, choice) for seed in range(2) for choice in CHOICES]
+    # The default is fitted on the same validation keys, beside its alternatives.
+    assert fitted == [(seed, choice) for seed in range(2) for choice in ("default", *CHOICES)]

@@ -14,7 +14,7 @@ from .conftest import Embeddings, make_embeddings
 
 @pytest.fixture(scope="module")
 def fitted(profile: SensorProfile, train_set: Embeddings) -> ScanHDRecommender:
-    return ScanHDRecommender(profile, dim=4096, epochs=10).fit(
+    return ScanHDRecommender(profile, encoding="projection", dim=4096, epochs=10).fit(
         train_set.images, train_set.texts, train_set.targets
     )
 
@@ -39,6 +39,7 @@ def test_every_binding_learns_all_five_parameters(
     floor = 0.85 if binding == "hadamard" else 0.9
     model = ScanHDRecommender(
         profile,
+        encoding="projection",
         dim=4096,
         binding=binding,  # type: ignore[arg-type]
         unimodal_share=unimodal_share,
@@ -54,7 +55,9 @@ def test_every_binding_learns_all_five_parameters(
 def test_modality_ablation_loses_what_the_other_modality_carries(
     profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
 ) -> None:
-    text_only = ScanHDRecommender(profile, dim=4096, modalities="text", epochs=10)
+    text_only = ScanHDRecommender(
+        profile, encoding="projection", dim=4096, modalities="text", epochs=10
+    )
     text_only.fit(train_set.images, train_set.texts, train_set.targets)
     accuracy = (text_only.predict(test_set.images, test_set.texts) == test_set.targets).mean(0)
     assert accuracy[0] > 0.9  # parameter 0 follows the text cluster
@@ -64,7 +67,7 @@ def test_modality_ablation_loses_what_the_other_modality_carries(
 def test_recommendation_json_has_scores_margin_and_value(
     profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
 ) -> None:
-    joint = ScanHDRecommender(profile, dim=2048, epochs=3)
+    joint = ScanHDRecommender(profile, encoding="projection", dim=2048, epochs=3)
     joint.fit(train_set.images, train_set.texts, train_set.targets)
     [recommendation] = joint.recommend(test_set.images[:1], test_set.texts[:1])
     [chosen] = joint.predict(test_set.images[:1], test_set.texts[:1])
@@ -82,7 +85,9 @@ def test_recommendation_json_has_scores_margin_and_value(
 def test_independent_decoding_reports_each_argmax_and_its_lead(
     profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
 ) -> None:
-    model = ScanHDRecommender(profile, dim=2048, epochs=3, unknown_penalty=0.0)
+    model = ScanHDRecommender(
+        profile, encoding="projection", dim=2048, epochs=3, unknown_penalty=0.0
+    )
     model.fit(train_set.images, train_set.texts, train_set.targets)
     [recommendation] = model.recommend(test_set.images[:1], test_set.texts[:1])
     for choice in recommendation.to_json("v1")["parameters"].values():
@@ -102,7 +107,9 @@ def test_the_penalty_keeps_answers_to_learned_configurations(
     learned = {tuple(row) for row in train_set.targets}
     unknown, scores = [], []
     for penalty in (0.0, DEFAULT_UNKNOWN_PENALTY, float("inf")):
-        model = ScanHDRecommender(profile, dim=2048, epochs=3, unknown_penalty=penalty)
+        model = ScanHDRecommender(
+            profile, encoding="projection", dim=2048, epochs=3, unknown_penalty=penalty
+        )
         model.fit(train_set.images, train_set.texts, train_set.targets)
         answers = model.predict(noisy.images, noisy.texts)
         unknown.append(np.mean([tuple(row) not in learned for row in answers]))
@@ -116,7 +123,7 @@ def test_the_penalty_keeps_answers_to_learned_configurations(
 def test_unlearning_a_correction_forgets_its_configuration(
     profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
 ) -> None:
-    model = ScanHDRecommender(profile, dim=2048, epochs=2).fit(
+    model = ScanHDRecommender(profile, encoding="projection", dim=2048, epochs=2).fit(
         train_set.images, train_set.texts, train_set.targets
     )
     new = np.array([[2, 2, 2, 2, 0]], dtype=np.int64)
@@ -154,7 +161,7 @@ def test_readouts_follow_the_profile_and_a_changed_profile_is_refused(
         "whole",
         "observation",
     ]
-    whole = ScanHDRecommender(profile, dim=1024, epochs=0, readouts="whole")
+    whole = ScanHDRecommender(profile, encoding="projection", dim=1024, epochs=0, readouts="whole")
     weights = whole.partial_fit(train_set.images, train_set.texts, train_set.targets)
     assert weights.shape == (len(train_set.targets), 5)
     assert {m.readout for m in whole.memories_} == {"whole"}
@@ -180,7 +187,7 @@ def test_readouts_follow_the_profile_and_a_changed_profile_is_refused(
 def test_calibrated_review_flags_uncertain_answers(profile: SensorProfile) -> None:
     # A noisier world than the fixtures', where the joint decoding still makes mistakes.
     train_set, test_set = make_embeddings(100, seed=1, noise=1.0), make_embeddings(500, 2, 1.0)
-    noisy = ScanHDRecommender(profile, dim=2048, epochs=2).fit(
+    noisy = ScanHDRecommender(profile, encoding="projection", dim=2048, epochs=2).fit(
         train_set.images, train_set.texts, train_set.targets
     )
     thresholds = noisy.calibrate(test_set.images, test_set.texts, test_set.targets, 0.99)
@@ -208,7 +215,7 @@ def test_margin_threshold_picks_the_smallest_precise_margin() -> None:
 def test_partial_fit_from_scratch_then_more(
     profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
 ) -> None:
-    model = ScanHDRecommender(profile, dim=4096)
+    model = ScanHDRecommender(profile, encoding="projection", dim=4096)
     weights = model.partial_fit(
         train_set.images[:700], train_set.texts[:700], train_set.targets[:700]
     )
@@ -225,6 +232,6 @@ def test_unfitted_and_malformed_targets_are_refused(
     with pytest.raises(NotFittedError, match="not trained"):
         ScanHDRecommender(profile).predict(train_set.images[:1], train_set.texts[:1])
     with pytest.raises(ValueError, match="targets must have shape"):
-        ScanHDRecommender(profile, dim=256).fit(
+        ScanHDRecommender(profile, encoding="projection", dim=256).fit(
             train_set.images[:10], train_set.texts[:10], train_set.targets[:10, :4]
         )
