@@ -263,10 +263,7 @@ class IntentReader:
         for row in known:
             distinct.setdefault((texts[row].tobytes(), str(values[row])), row)
         inputs = texts[list(distinct.values())].astype(np.float64)
-        # With fewer distinct instructions than dimensions, the L2-penalised optimum lies in
-        # the span of the inputs: fitting on their coordinates in an orthonormal basis of that
-        # span gives the same weights, many times faster.
-        basis = np.linalg.svd(inputs, full_matrices=False)[2]
+        basis = _row_space(inputs)
         model = LogisticRegression(C=regularisation or self.regularisation, max_iter=3000)
         model.fit(inputs @ basis.T, [str(values[row]) for row in distinct.values()])
         return _as_linear(model.coef_ @ basis, model.intercept_, model.classes_, vocabulary)
@@ -347,6 +344,19 @@ class IntentReader:
     def _check_fitted(self) -> None:
         if not hasattr(self, "text_readers_"):
             raise NotFittedError("the intent reader is not fitted; call fit() first")
+
+
+def _row_space(inputs: np.ndarray) -> np.ndarray:
+    """An orthonormal basis ``(r, d)`` of the span of the rows of ``inputs`` ``(m, d)``.
+
+    With fewer distinct instructions than dimensions, the L2-penalised optimum of a logistic
+    regression lies in that span: fitting on the inputs' coordinates in the basis gives the same
+    weights many times faster. From the ``(m, m)`` Gram matrix, which is cheaper than an SVD of
+    the inputs when ``m`` is much smaller than ``d``.
+    """
+    values, vectors = np.linalg.eigh(inputs @ inputs.T)
+    keep = values > values.max() * 1e-10
+    return (vectors[:, keep] / np.sqrt(values[keep])).T @ inputs
 
 
 def softmax(logits: FloatArray) -> FloatArray:
