@@ -75,7 +75,8 @@ def _train_default(settings: Settings, sessions: sessionmaker[Session], progress
     )
     cache = EmbeddingCache(settings.data_dir / "embeddings", encoder)
     training = dataset.subset(training_rows(dataset.column("key")))
-    model = train_model(training, profile, encoder, cache, TrainingConfig(), progress=progress)
+    config = TrainingConfig(encoding=settings.first_start_encoding)
+    model = train_model(training, profile, encoder, cache, config, progress=progress)
     with transaction(sessions) as session:
         versions.add_version(session, model.to_bytes(), model.manifest, note=DEFAULT_MODEL_NOTE)
         versions.set_active(session, model.version, "first start")

@@ -29,6 +29,11 @@ class Settings(BaseSettings):
     """Which generated world the first start trains the default model on (``small``: 486
     samples, for trying things out)."""
 
+    first_start_encoding: Literal["slots", "projection"] = "slots"
+    """How the first start's model encodes a photo and an instruction: ``slots`` reads the
+    intent slots, object and surface (it needs annotated samples of a few dozen keys or more to
+    learn its readers), ``projection`` projects the embeddings themselves."""
+
     encoder: Literal["lite", "clip"] = "lite"
     """Embedding model: ``lite`` (MiniLM + photometric descriptor) or ``clip`` (open_clip)."""
 

@@ -23,16 +23,33 @@ from scanhd.dataset import Dataset, read_dataset
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.encoders.lite import LiteEncoder
 from scanhd.images import read_image
+from scanhd.intent.annotations import Annotations
 from scanhd.profile import load_profile
 from scanhd.recommender import ScanHDRecommender
 from scanhd.training import TrainingConfig, embed_dataset, train
+
+
+def random_annotations(rng: np.random.Generator, n: int, text_dim: int) -> Annotations:
+    """``n`` samples' annotations drawn from vocabularies of the default world's sizes."""
+
+    def draw(prefix: str, size: int) -> list[str | None]:
+        return [f"{prefix}{i}" for i in rng.integers(0, size, n)]
+
+    regions = draw("region ", 60)
+    return Annotations(
+        {"coverage": draw("c", 2), "detail": draw("d", 3), "target": regions},
+        draw("object ", 16),
+        draw("s", 4),
+        {str(r): rng.normal(size=text_dim).astype(np.float32) for r in set(regions)},
+    )
 
 
 def bench_inference(image_dim: int, text_dim: int, dim: int) -> float:
     """Returns the single-query latency in ms: scores and the joint decoding of the answer.
 
     Random labels make every one of the 243 configurations known, the joint decoding's worst
-    case.
+    case; random annotations with the default world's vocabulary sizes (60 regions, 16
+    objects) give the readers of the slots encoding their size.
     """
     profile = load_profile()
     rng = np.random.default_rng(0)
@@ -40,7 +57,7 @@ def bench_inference(image_dim: int, text_dim: int, dim: int) -> float:
     texts = rng.normal(size=(2048, text_dim)).astype(np.float32)
     targets = rng.integers(0, 3, size=(2048, 5))
     recommender = ScanHDRecommender(profile, dim=dim, epochs=0)
-    recommender.partial_fit(images, texts, targets)
+    recommender.partial_fit(images, texts, targets, random_annotations(rng, 2048, text_dim))
     for _ in range(50):
         recommender.decide(recommender.scores(images[:1], texts[:1]))
     samples = []

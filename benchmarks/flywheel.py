@@ -26,7 +26,7 @@ from scanhd.encoders import LiteEncoder
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.profile import load_profile
 from scanhd.splits import key_split
-from scanhd.training import TrainingConfig, embed_dataset
+from scanhd.training import TrainingConfig, annotate_dataset, embed_dataset
 
 VISIBLE_TIMEOUT_S = 30.0
 
@@ -52,13 +52,15 @@ def bench_updates(data_dir: Path) -> None:
 def _bench_updates(data_dir: Path) -> None:
     profile = load_profile()
     dataset = read_dataset(default_world(data_dir), profile)
-    cache = EmbeddingCache(data_dir / "embeddings", LiteEncoder())
+    encoder = LiteEncoder()
+    cache = EmbeddingCache(data_dir / "embeddings", encoder)
     images, texts = embed_dataset(dataset, cache, progress=False)
+    annotations = annotate_dataset(dataset, encoder, cache)
     keys = dataset.column("key")
     base, new = key_split(keys, 1 / len(set(keys)), seed=0)  # one key's 27 views are new
     started = time.perf_counter()
     model = TrainingConfig().recommender(profile)
-    model.fit(images[base], texts[base], dataset.targets[base])
+    model.fit(images[base], texts[base], dataset.targets[base], annotations.select(base))
     full_s = time.perf_counter() - started
     single = []
     for index in new:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import timedelta
 from typing import Any, Literal
@@ -68,6 +68,7 @@ class Batch:
     texts: FloatArray
     targets: np.ndarray
     annotations: Annotations
+    keys: list[str | None]
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -185,7 +186,7 @@ class Retrainer:
             )
         before = self._right(parent.recommender, holdout)
         after = self._right(candidate, holdout)
-        allowed = allowed_drop(before, after, self._policy)
+        allowed = allowed_drop(before, after, self._policy, holdout.keys)
         promoted = _percent(after) >= _percent(before) - allowed
         metrics = {
             "holdout": {
@@ -307,7 +308,14 @@ class Retrainer:
         targets = np.asarray(
             [list(self._profile.encode(row.parameters).values()) for row in rows], dtype=np.int64
         ).reshape(len(rows), len(self._profile.parameters))
-        return Batch([row.id for row in rows], images, texts, targets, annotations)
+        return Batch(
+            [row.id for row in rows],
+            images,
+            texts,
+            targets,
+            annotations,
+            [row.key for row in rows],
+        )
 
     def _right(self, recommender: ScanHDRecommender, holdout: Batch) -> Shares:
         """Per held-out sample, the percentage of its parameters answered right ``(n,)``.
@@ -321,18 +329,32 @@ class Retrainer:
         return right
 
 
-def allowed_drop(parent: Shares, candidate: Shares, policy: RetrainPolicy) -> float:
+def allowed_drop(
+    parent: Shares,
+    candidate: Shares,
+    policy: RetrainPolicy,
+    groups: Sequence[str | None] | None = None,
+) -> float:
     """How far the candidate's held-out average Exact may fall below its parent's (points).
 
     ``parent`` and ``candidate`` ``(n,)`` are each held-out sample's percentage of parameters
-    right; the difference of their means is measured on the same samples, so its standard
-    error is that of the per-sample differences. Views of one key move together, which makes
-    this error an underestimate: the allowance errs towards rejecting.
+    right; the difference of their means is measured on the same samples. Its standard error
+    is clustered by ``groups`` (each sample's key): the views of one key share an instruction
+    and move together, so they count as one observation, not 27. Without groups every sample
+    is its own.
     """
     if len(parent) < 2:
         return policy.tolerance_points
     differences = candidate - parent
-    standard_error = float(differences.std(ddof=1) / np.sqrt(len(differences)))
+    labels = list(range(len(differences))) if groups is None else list(groups)
+    deviations: dict[object, float] = {}
+    for label, deviation in zip(labels, differences - differences.mean(), strict=True):
+        deviations[label] = deviations.get(label, 0.0) + float(deviation)
+    clusters = len(deviations)
+    if clusters < 2:
+        return policy.tolerance_points
+    variance = sum(d * d for d in deviations.values()) / len(differences) ** 2
+    standard_error = float(np.sqrt(variance * clusters / (clusters - 1)))
     return policy.tolerance_points + policy.noise_z * standard_error
 
 

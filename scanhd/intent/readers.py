@@ -356,7 +356,8 @@ def _row_space(inputs: np.ndarray) -> np.ndarray:
     """
     values, vectors = np.linalg.eigh(inputs @ inputs.T)
     keep = values > values.max() * 1e-10
-    return (vectors[:, keep] / np.sqrt(values[keep])).T @ inputs
+    basis: np.ndarray = (vectors[:, keep] / np.sqrt(values[keep])).T @ inputs
+    return basis
 
 
 def softmax(logits: FloatArray) -> FloatArray:

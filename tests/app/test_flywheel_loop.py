@@ -86,7 +86,15 @@ def test_reviewed_corrections_retrain_the_memories(
     faults = mislabel(small_world, data / "world" / "small", profile, count=3)
     (data_dir / "embeddings").mkdir(exist_ok=True)
     (data / "embeddings").symlink_to(data_dir / "embeddings")
-    settings = Settings(data_dir=data, first_start_world="small", retrain_after_samples=0)
+    # Sixteen training keys are too few for the slots encoding's readers (its incremental
+    # corrections lower the held-out answers there, and the gate rejects them): a store this
+    # small trains the projection encoding.
+    settings = Settings(
+        data_dir=data,
+        first_start_world="small",
+        first_start_encoding="projection",
+        retrain_after_samples=0,
+    )
     prepare(settings, progress=False)
     engine = make_engine(settings.resolved_database_url())
     with transaction(session_factory(engine)) as session:

@@ -52,3 +52,20 @@ def test_the_allowance_shrinks_as_the_held_out_set_grows() -> None:
 
 def test_one_sample_has_no_measured_noise() -> None:
     assert allowed_drop(np.array([100.0]), np.array([80.0]), POLICY) == pytest.approx(0.5)
+
+
+def test_views_of_one_key_count_as_one_observation() -> None:
+    # Two keys of 27 views: one key loses a parameter on every view. Counted per view that
+    # looks like 54 agreeing observations; by key it is one of two, which tells little.
+    parent = shares([5], 54)
+    candidate = parent.copy()
+    candidate[:27] -= 20.0
+    keys = ["k1"] * 27 + ["k2"] * 27
+    drop = parent.mean() - candidate.mean()
+    assert allowed_drop(parent, candidate, POLICY) < drop
+    assert allowed_drop(parent, candidate, POLICY, keys) > drop
+    # The same drop spread over many keys is measured as precisely as before.
+    many = [f"k{i}" for i in range(54)]
+    assert allowed_drop(parent, candidate, POLICY, many) == pytest.approx(
+        allowed_drop(parent, candidate, POLICY)
+    )
