@@ -54,6 +54,8 @@ DEFAULT_PHRASE_TEMPERATURE = 0.05
 weight 0.5 85.5 and 1.0 84.7, temperature 0.1 83.7; the target was read right on 71-90% of the
 validation keys (92-97% of those whose region training had seen) against 61-68% without it."""
 OBJECT_TEXT_REGULARISATION = 10.0
+"""``C`` of the object's regression on the instruction: of 10 and 100 on validation keys, 10
+fused with the photo best (81-86% of single views right, against 76-85% for the photo alone)."""
 
 
 @dataclass(frozen=True)

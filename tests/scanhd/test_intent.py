@@ -24,13 +24,18 @@ def sides(world: IntentWorld) -> tuple[np.ndarray, np.ndarray]:
     return key_split(world.keys, 0.3, seed=0)
 
 
-def test_reader_reads_each_slot_object_and_surface_of_unseen_keys(
-    world: IntentWorld, sides: tuple[np.ndarray, np.ndarray]
-) -> None:
-    train, test = sides
-    reader = IntentReader().fit(
+@pytest.fixture(scope="module")
+def reader(world: IntentWorld, sides: tuple[np.ndarray, np.ndarray]) -> IntentReader:
+    train = sides[0]
+    return IntentReader().fit(
         world.images[train], world.texts[train], world.annotations.select(train)
     )
+
+
+def test_reader_reads_each_slot_object_and_surface_of_unseen_keys(
+    world: IntentWorld, sides: tuple[np.ndarray, np.ndarray], reader: IntentReader
+) -> None:
+    test = sides[1]
     read = reader.read(world.images[test], world.texts[test])
     truth = world.annotations.select(test)
     expected = {**truth.slots, "object": truth.objects, "surface": truth.surfaces}
@@ -105,12 +110,9 @@ def test_linear_readers_equal_scikit_learn_probabilities_also_for_two_classes() 
 
 
 def test_reader_state_round_trip_reads_the_same(
-    world: IntentWorld, sides: tuple[np.ndarray, np.ndarray]
+    world: IntentWorld, sides: tuple[np.ndarray, np.ndarray], reader: IntentReader
 ) -> None:
-    train, test = sides
-    reader = IntentReader().fit(
-        world.images[train], world.texts[train], world.annotations.select(train)
-    )
+    test = sides[1]
     restored = IntentReader().load_state(reader.state())
     before = reader.read(world.images[test], world.texts[test])
     after = restored.read(world.images[test], world.texts[test])
