@@ -38,9 +38,9 @@ IntArray = NDArray[np.int64]
 Encoding = Literal["slots", "projection"]
 ENCODINGS: tuple[Encoding, ...] = ("slots", "projection")
 DEFAULT_ENCODING: Encoding = "slots"
-"""On validation keys carved from the training side of the default world (seeds 0-2) the slots
-encoding gave 87.2 average and 63.6 all-five Exact where the projection encoding gave 73.5
-and 38.7 (the evaluation report's choices table)."""
+"""On validation keys carved from the training side of the default world's row split (seeds
+0-2, the evaluation report's choices table) the slots encoding gave 85.6 average and 61.5
+all-five Exact where the projection encoding gave 71.6 and 36.9."""
 Readouts = Literal["by_driver", "whole"]
 READOUT_OF_DRIVER: dict[Driver, Readout] = {
     "instruction": "instruction",
