@@ -217,14 +217,17 @@ class ScanHDRecommender:
         """Single adaptive pass over new samples, keeping what was learned before.
 
         On an unfitted model the encoder is fitted on these samples first (with
-        ``annotations`` for the slots encoding); a fitted model's encoder stays as it is.
+        ``annotations`` for the slots encoding, whose readings of them are then made out of
+        fold, as in :meth:`fit`); a fitted model's encoder stays as it is.
         Returns the recorded update weights ``(n, W)``, one column per view of every memory in
         profile order (``W = P`` when every parameter reads the whole hypervector; see
         :meth:`~scanhd.hd.readout.ReadoutMemory.partial_fit`).
         """
-        if not hasattr(self, "memories_"):
-            self._initialise(image_embeddings, text_embeddings, annotations)
-        weights = self._learn(self.encoder_.transform(image_embeddings, text_embeddings), targets)
+        if hasattr(self, "memories_"):
+            hypervectors = self.encoder_.transform(image_embeddings, text_embeddings)
+        else:
+            hypervectors = self._initialise(image_embeddings, text_embeddings, annotations)
+        weights = self._learn(hypervectors, targets)
         self._stack()
         return weights
 

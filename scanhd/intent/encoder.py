@@ -61,8 +61,9 @@ class IntentEncoder:
         Each training pair is read by readers fitted without its instruction (folds by distinct
         instruction, so the views of a key share a fold). Readers asked about their own
         training instructions answer with a confidence no query meets, and memories trained on
-        such hypervectors would trust the read target and object more than they deserve (on
-        validation keys: 87.2 average Exact out of fold, 86.3 in sample with the same readers).
+        such hypervectors would trust the read target and object more than they deserve. On
+        validation keys of the default world (seeds 0-2) readings out of fold gave 85.6 average
+        and 61.5 all-five Exact, readings in sample 84.0 and 62.6.
         """
         self.fit(image_embeddings, text_embeddings, annotations)
         groups = [row.tobytes() for row in np.asarray(text_embeddings, dtype=np.float32)]
