@@ -40,6 +40,10 @@ def test_a_reviewer_claims_and_revises_an_item_and_it_leaves_the_queue(
     with live_server.client() as client:
         item = review_item_of(client, live_server.keys["reviewer"], sample_id)
     used = item["sample"]["parameters"]
+    # The revise form starts on the refiner's suggestion (for a saturated scan a shorter
+    # exposure and less light, where the advice has room for them), the reviewer then picks an
+    # exposure of their own.
+    start = {**used, **((item["suggestion"] or {}).get("parameters") or {})}
     exposure = next(
         level for level in profile.spec("exposure_time").levels if level != used["exposure_time"]
     )
@@ -78,7 +82,7 @@ def test_a_reviewer_claims_and_revises_an_item_and_it_leaves_the_queue(
     (revision,) = [row for row in revisions.json()["data"] if row["revises"] == sample_id]
     assert original["status"] == "rejected"
     assert original["history"][-1]["reason"] == f"revised as {revision['id']}"
-    assert revision["parameters"] == {**used, "exposure_time": exposure}
+    assert revision["parameters"] == {**start, "exposure_time": exposure}
     assert revision["instruction"] == item["sample"]["instruction"]
     with live_server.client() as client:
         history = client.get(f"/v1/samples/{revision['id']}", headers=reviewer).json()["history"]
