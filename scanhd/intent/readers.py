@@ -86,8 +86,9 @@ class IntentReader:
         regularisation: ``C`` of the slot regressions.
         phrase_weight, phrase_temperature: how phrase slots combine the match with the
             regression (see the module docstring).
-        modalities: ``both``, or ``image`` / ``text`` alone for the modality ablation (the other
-            modality's readers answer their training frequencies).
+        modalities: ``both``, or ``image`` / ``text`` alone for the modality ablation: the other
+            modality's readers answer what they say of no evidence (a slot regression the
+            softmax of its intercepts, the photo the objects' training frequencies).
     """
 
     def __init__(
