@@ -119,6 +119,7 @@ def _manifest_line(sample: Sample, image: str) -> dict[str, Any]:
         "rotation": attributes.get("rotation", UNKNOWN),
         "lighting": attributes.get("lighting", UNKNOWN),
         "key": sample.key or f"sample-{sample.id}",
+        **({"size": attributes["size"]} if attributes.get("size") else {}),
     }
 
 

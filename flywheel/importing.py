@@ -91,6 +91,7 @@ def import_dataset(
                         "position": item.position,
                         "rotation": item.rotation,
                         "lighting": item.lighting,
+                        **({} if item.size is None else {"size": item.size}),
                     },
                     split="holdout" if item.key in holdout else "train",
                     image_embedding=image_embeddings[index].tobytes(),

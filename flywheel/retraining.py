@@ -304,6 +304,7 @@ class Retrainer:
             [(row.attributes or {}).get("surface") for row in rows],
             self._encoder,
             lambda phrases: text_embeddings(self._encoder, phrases, self._texts),
+            [(row.attributes or {}).get("size") for row in rows],
         )
         targets = np.asarray(
             [list(self._profile.encode(row.parameters).values()) for row in rows], dtype=np.int64

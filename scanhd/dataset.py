@@ -4,7 +4,8 @@ A dataset is a directory with ``manifest.jsonl`` and image files. Each line is o
 
     {"id": ..., "image": "images/0001.jpg", "instruction": ..., "parameters": {5 values},
      "slots": {"task", "coverage", "target", "detail"}, "object": ..., "category": ...,
-     "surface": ..., "position": ..., "rotation": ..., "lighting": ..., "key": ...}
+     "surface": ..., "position": ..., "rotation": ..., "lighting": ..., "key": ...,
+     "size": ... (optional)}
 
 The default world is written in this format, and a plant imports its own labelled data the same
 way. Every line is validated: an error names the file, the line and the field.
@@ -42,6 +43,9 @@ FIELDS = (
     "lighting",
     "key",
 )
+OPTIONAL_FIELDS = ("size",)
+"""Fields a line may leave out: ``size``, the target region's size class (``large`` or
+``small`` in the default world), which a manifest written before it existed does not have."""
 SLOT_FIELDS = ("task", "coverage", "target", "detail")
 _STRUCTURED_FIELDS = ("instruction", "parameters", "slots")
 _TEXT_FIELDS = tuple(name for name in FIELDS if name not in _STRUCTURED_FIELDS)
@@ -64,6 +68,8 @@ class Sample:
     rotation: str
     lighting: str
     key: str
+    size: str | None = None
+    """Size class of the target region, where the manifest gives it."""
     line: int = 0
     """Line of the manifest the sample was read from (not part of the format)."""
 
@@ -82,6 +88,7 @@ class Sample:
             "rotation": self.rotation,
             "lighting": self.lighting,
             "key": self.key,
+            **({} if self.size is None else {"size": self.size}),
         }
 
 
@@ -160,9 +167,15 @@ def read_dataset(directory: str | Path, profile: SensorProfile) -> Dataset:
 
 
 def parse_record(
-    line: str, source: str, number: int, fields: Sequence[str], kind: str = "the manifest format"
+    line: str,
+    source: str,
+    number: int,
+    fields: Sequence[str],
+    kind: str = "the manifest format",
+    optional: Sequence[str] = (),
 ) -> dict[str, Any]:
-    """One JSON-lines record holding exactly ``fields``; errors name the file, line and field."""
+    """One JSON-lines record holding every one of ``fields`` and perhaps some of ``optional``,
+    nothing else; errors name the file, line and field."""
     try:
         record = json.loads(line)
     except json.JSONDecodeError as exc:
@@ -172,7 +185,7 @@ def parse_record(
     missing = [name for name in fields if name not in record]
     if missing:
         raise DatasetError(source, "missing", number, missing[0])
-    unknown = sorted(set(record) - set(fields))
+    unknown = sorted(set(record) - set(fields) - set(optional))
     if unknown:
         raise DatasetError(source, f"not a field of {kind}", number, unknown[0])
     return record
@@ -182,8 +195,8 @@ def _parse_line(
     raw_line: str, manifest: Path, number: int, root: Path, profile: SensorProfile
 ) -> tuple[Sample, list[int]]:
     source = str(manifest)
-    record = parse_record(raw_line, source, number, FIELDS)
-    for name in _TEXT_FIELDS:
+    record = parse_record(raw_line, source, number, FIELDS, optional=OPTIONAL_FIELDS)
+    for name in (*_TEXT_FIELDS, *(name for name in OPTIONAL_FIELDS if name in record)):
         if not isinstance(record[name], str) or not record[name].strip():
             raise DatasetError(source, "must be a non-empty string", number, name)
     try:
@@ -225,6 +238,7 @@ def _parse_line(
         rotation=record["rotation"],
         lighting=record["lighting"],
         key=record["key"],
+        size=record.get("size"),
         line=number,
     )
     return sample, [indices[name] for name in profile.names]

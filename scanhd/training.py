@@ -109,9 +109,10 @@ def annotate(
     surfaces: Sequence[str | None],
     encoder: Encoder,
     embed_texts: Callable[[Sequence[str]], FloatArray],
+    sizes: Sequence[str | None] = (),
 ) -> Annotations:
     """The annotations of ``n`` samples, with the phrases of their phrase slots embedded by
-    ``embed_texts`` (the encoder's, or a cache of it)."""
+    ``embed_texts`` (the encoder's, or a cache of it); ``sizes`` may be left out."""
     values = {
         name: [None if row is None else row.get(name) for row in slots] for name in READ_SLOTS
     }
@@ -123,6 +124,7 @@ def annotate(
         list(surfaces),
         dict(zip(phrases, embedded, strict=True)),
         tuple(getattr(encoder, "text_blocks", (encoder.text_dim,))),
+        list(sizes) if any(size is not None for size in sizes) else (),
     )
 
 
@@ -134,6 +136,7 @@ def annotate_dataset(dataset: Dataset, encoder: Encoder, cache: EmbeddingCache) 
         dataset.column("surface"),
         encoder,
         cache.embed_texts,
+        [sample.size for sample in dataset],
     )
 
 

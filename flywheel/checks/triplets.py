@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from scanhd.dataset import FIELDS, MANIFEST, parse_record
+from scanhd.dataset import FIELDS, MANIFEST, OPTIONAL_FIELDS, parse_record
 from scanhd.encoders.base import FloatArray
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.errors import DatasetError, ImageError, InstructionError
@@ -102,8 +102,8 @@ def read_triplets(directory: str | Path) -> tuple[Triplet, ...]:
 
 
 def _parse_line(line: str, source: str, number: int, root: Path) -> Triplet:
-    record = parse_record(line, source, number, FIELDS)
-    for name in FIELDS:
+    record = parse_record(line, source, number, FIELDS, optional=OPTIONAL_FIELDS)
+    for name in (*FIELDS, *(name for name in OPTIONAL_FIELDS if name in record)):
         if name in _OBJECT_FIELDS or name == "instruction":
             continue
         if not isinstance(record[name], str) or not record[name].strip():

@@ -188,10 +188,21 @@ class _Job:
 def default_world(data_dir: Path, size: Literal["default", "small"] = "default") -> Path:
     """The default world (or its small size) under ``data_dir``, generated on first use."""
     world = data_dir / "world" / size
-    if not (world / "manifest.jsonl").is_file():
+    if not _current(world / MANIFEST):
         print(f"generating the {size} world in {world}", file=sys.stderr)
         generate_world(world, seed=0, size=size, overwrite=world.exists())
     return world
+
+
+def _current(manifest: Path) -> bool:
+    """Whether ``manifest`` is a world of this version: a world written before its lines gave
+    the target's size is written again (same seed, same photos) rather than trained without it."""
+    try:
+        with manifest.open(encoding="utf-8") as lines:
+            first = json.loads(lines.readline())
+    except (OSError, ValueError):
+        return False
+    return isinstance(first, dict) and "size" in first
 
 
 def _run(jobs: Sequence[_Job], workers: int) -> Iterator[list[str]]:
@@ -226,6 +237,7 @@ def _render_key(job: _Job) -> list[str]:
             "rotation": view.rotation,
             "lighting": view.lighting.value,
             "key": plan.key,
+            "size": plan.obj.target(plan.slots.target).size.value,
         }
         lines.append(json.dumps(record, ensure_ascii=False))
     return lines

@@ -18,7 +18,7 @@ from scanhd.errors import NotFittedError
 from scanhd.hd.ops import FloatArray
 from scanhd.intent.annotations import READ_SLOTS
 from scanhd.intent.encoder import IntentEncoder
-from scanhd.intent.readers import OBJECT, SURFACE
+from scanhd.intent.readers import OBJECT, SIZE, SURFACE
 from scanhd.profile import SensorProfile
 from scanhd.recommender import IntArray, ScanHDRecommender
 from scanhd.training import TrainingConfig
@@ -29,7 +29,7 @@ SCANHD_METHODS: dict[str, Literal["both", "image", "text"]] = {
     "scanhd_obs_only": "image",
 }
 REFERENCES: tuple[str, ...] = ("scanhd_oracle_features", "ceiling_true_fields")
-"""Reference rows, given the true slots and surface of the test side: not methods a cell could
+"""Reference rows, given the true slots, surface and size of the test side: not methods a cell could
 run, but what the memories can hold and what the training keys allow."""
 METHODS: tuple[str, ...] = (*SCANHD_METHODS, *BASELINES, *REFERENCES)
 
@@ -68,18 +68,22 @@ def build_method(name: str, profile: SensorProfile, config: TrainingConfig, seed
     return build_baseline(name, seed)
 
 
-ORACLE_FIELDS: tuple[str, ...] = (*READ_SLOTS, SURFACE)
-"""What the reference rows are given: the true slots read from the instruction and the surface."""
+ORACLE_FIELDS: tuple[str, ...] = (*READ_SLOTS, SURFACE, SIZE)
+"""What the reference rows are given: the true slots read from the instruction and the target
+region's surface and size, every input of the default world's label function."""
 
 
 def _true_fields(features: Features, method: str) -> dict[str, list[str | None]]:
     annotations = features.annotations
     if annotations is None:
-        raise ValueError(f"method '{method}' reads the true slots and surface: pass annotations")
+        raise ValueError(
+            f"method '{method}' reads the true slots, surface and size: pass annotations"
+        )
     fields: dict[str, list[str | None]] = {
         name: list(annotations.slots[name]) for name in READ_SLOTS
     }
     fields[SURFACE] = list(annotations.surfaces)
+    fields[SIZE] = list(annotations.size_column())
     return fields
 
 
@@ -87,9 +91,9 @@ def _true_fields(features: Features, method: str) -> dict[str, list[str | None]]
 class OracleFeaturesMethod:
     """The capacity check: ScanHD's memories, readouts and decoding fed the true fields.
 
-    The slots hypervector of one-hot posteriors of the true slots and surface (the object's
-    block left empty), instead of posteriors read from embeddings. A value training never saw
-    (a region no training key names) is encoded as nothing.
+    The slots hypervector of one-hot posteriors of the true slots, surface and size (the
+    object's block left empty), instead of posteriors read from embeddings. A value training
+    never saw (a region no training key names) is encoded as nothing.
     """
 
     name: str
@@ -132,7 +136,8 @@ class FieldLookupCeiling:
     """The learnable ceiling: the most specific consistent lookup over the true fields.
 
     For each parameter and test sample, the training samples that share the largest subset of
-    its true fields (coverage, detail, target, surface; larger subsets first, in a fixed order)
+    its true fields (coverage, detail, target, surface, size; larger subsets first, in a fixed
+    order)
     and agree on one level give that level; where no subset of training samples agrees, the
     most frequent level of those sharing the most fields. It knows nothing of the rules: only
     which values the training keys combine with which levels, which is all a learner can know

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from scanhd.errors import NotFittedError
-from scanhd.hd.ops import FloatArray, cosine_similarity
+from scanhd.hd.ops import FloatArray, cosine_similarity, row_norms
 
 IntArray = NDArray[np.int64]
 
@@ -99,6 +99,7 @@ class AssociativeMemory:
         self._check_fitted()
         labels = self._check_labels(labels, hypervectors)
         rng = np.random.default_rng(self.seed)
+        norms = row_norms(hypervectors)[:, None]
         errors = 0
         for _ in range(epochs):
             order = rng.permutation(len(labels))
@@ -106,7 +107,7 @@ class AssociativeMemory:
             for start in range(0, len(order), self.batch_size):
                 index = order[start : start + self.batch_size]
                 block, block_labels = hypervectors[index], labels[index]
-                similarity = cosine_similarity(block, self.prototypes_)
+                similarity = cosine_similarity(block, self.prototypes_, norms[index])
                 rows_all = np.arange(len(block_labels))
                 own = similarity[rows_all, block_labels]
                 # Every rival within the margin is pushed away, not only the strongest: a

@@ -17,6 +17,12 @@ def random_bipolar(rows: int, cols: int, rng: np.random.Generator) -> NDArray[np
     return (rng.integers(0, 2, size=(rows, cols), dtype=np.int8) * 2 - 1).astype(np.int8)
 
 
+def row_norms(values: FloatArray) -> FloatArray:
+    """Euclidean norm of each row: ``(n, D)`` -> ``(n,)``."""
+    norms: FloatArray = np.sqrt(np.einsum("ij,ij->i", values, values))
+    return norms
+
+
 def sign(values: FloatArray) -> FloatArray:
     """Element-wise sign onto {-1, +1}; exact zeros go to +1 so the result stays bipolar."""
     return np.where(values >= 0, np.float32(1), np.float32(-1)).astype(np.float32, copy=False)
@@ -35,14 +41,18 @@ def bundle(*hypervectors: FloatArray) -> FloatArray:
     return total
 
 
-def cosine_similarity(queries: FloatArray, prototypes: FloatArray) -> FloatArray:
+def cosine_similarity(
+    queries: FloatArray, prototypes: FloatArray, query_norms: FloatArray | None = None
+) -> FloatArray:
     """Cosine similarity of every query to every prototype.
 
     ``queries`` ``(n, D)``, ``prototypes`` ``(k, D)`` -> ``(n, k)``. A zero prototype (a class not
-    seen yet) has similarity 0 to everything.
+    seen yet) has similarity 0 to everything. ``query_norms`` ``(n, 1)``, when the caller has
+    them (the same queries met again every epoch), saves computing them.
     """
-    query_norms = np.linalg.norm(queries, axis=1, keepdims=True)
-    prototype_norms = np.linalg.norm(prototypes, axis=1)
+    if query_norms is None:
+        query_norms = row_norms(queries)[:, None]
+    prototype_norms = row_norms(prototypes)
     dots = queries @ prototypes.T
     denominator = np.maximum(query_norms * prototype_norms[None, :], np.float32(1e-12))
     similarity: FloatArray = (dots / denominator).astype(np.float32, copy=False)

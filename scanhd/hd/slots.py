@@ -7,7 +7,7 @@ stays similar to each candidate. The hypervector ``h`` gives every field its own
 block is the role) and adds blocks for the Hadamard bindings ``H_a * H_b`` of listed pairs,
 which equal ``sum_{u, v} p_a[u] p_b[v] (F_a[u] * F_b[v])``: a quasi-orthogonal code of every
 pair of values, weighted by how likely the pair is. So one memory per parameter sees
-interactions no single field carries (fine detail on a neutral surface, a small target scanned
+interactions no single field carries (fine detail on a neutral surface, a small region scanned
 locally), and a class hypervector is a table over fields and pairs learned by the usual rules.
 
 Rows are left at the norm the posteriors give them: a confident reading has a longer
@@ -27,16 +27,17 @@ from scanhd.hd.ops import FloatArray, random_bipolar
 
 Pair = tuple[str, str]
 
-DEFAULT_SINGLES: tuple[str, ...] = ("coverage", "detail", "target", "object", "surface")
+DEFAULT_SINGLES: tuple[str, ...] = ("coverage", "detail", "target", "object", "surface", "size")
 DEFAULT_PAIRS: tuple[Pair, ...] = (
     ("detail", "surface"),
-    ("coverage", "target"),
+    ("coverage", "size"),
     ("target", "object"),
     ("coverage", "surface"),
 )
-"""The blocks of ``h``. Fed the true slots and surface instead of read ones, these memories
-answer every parameter of the default world's validation keys but the measurement range of a
-region no training key names (99.6 average Exact on validation keys)."""
+"""The blocks of ``h``. A small region scanned locally is a pair of the coverage and the size
+(not of the coverage and the region's name, which a region seen only in global scans never
+pairs with ``local``): on validation keys of the default world 87.1 average and 68.9 all-five
+Exact, against 86.9 and 67.7 with both pairs and 86.3 and 66.3 without the size."""
 
 
 class SlotEncoder:

@@ -1,4 +1,5 @@
-"""What training triplets say beyond their parameters: the intent slots, the object, the surface.
+"""What training triplets say beyond their parameters: the intent slots, the object, the target
+region's surface and size.
 
 These are training targets only. The readers of :mod:`scanhd.intent.readers` learn from them to
 read the slots from an instruction and the object from a photo; at inference nothing but the
@@ -34,6 +35,8 @@ class Annotations:
             made by the same encoder as the instructions.
         text_blocks: widths of the parts of a text embedding (the lite encoder's MiniLM part
             and its lexical part), summing to ``d_t``; one block when it has one part.
+        sizes: ``n`` size classes of the target region (``None`` where unknown), or none at
+            all: data that does not give sizes leaves the size unread.
     """
 
     slots: Mapping[str, Sequence[str | None]]
@@ -41,6 +44,7 @@ class Annotations:
     surfaces: Sequence[str | None]
     phrases: Mapping[str, FloatArray] = field(default_factory=dict)
     text_blocks: tuple[int, ...] = ()
+    sizes: Sequence[str | None] = ()
 
     def __post_init__(self) -> None:
         n = len(self.objects)
@@ -48,6 +52,8 @@ class Annotations:
         if missing:
             raise ValueError(f"annotations need the slots {list(READ_SLOTS)}; missing {missing}")
         lengths = {len(self.surfaces), *(len(self.slots[name]) for name in READ_SLOTS)}
+        if self.sizes:
+            lengths.add(len(self.sizes))
         if lengths != {n}:
             raise ValueError("every annotation must have one value per sample")
 
@@ -69,4 +75,9 @@ class Annotations:
             [self.surfaces[i] for i in indices],
             self.phrases,
             self.text_blocks,
+            [self.sizes[i] for i in indices] if self.sizes else (),
         )
+
+    def size_column(self) -> Sequence[str | None]:
+        """The size of every sample, ``None`` throughout when the data gives none."""
+        return self.sizes or [None] * len(self)

@@ -12,10 +12,19 @@
 - The object is read from the photo by linear discriminant analysis (shrunk pooled covariance),
   and from the instruction by a logistic regression (an operator often names the part); the two
   are fused as independent evidence, ``p(o | photo) p(o | text) / p(o)``.
-- The target's surface is ``sum_{t, o} p(t) p(o) S[t, o]`` with ``S`` the training surfaces of
+- Target and object are read together: ``p(t, o) ~ p(t) p(o) C[t, o]``, with ``C`` how likely
+  region ``t`` exists on object ``o``: 1 for a pair training has seen, else ``k_t / O`` for a
+  region seen on ``k_t`` of the ``O`` objects. A generic region ("top surface"), seen on most
+  objects, stays possible on every one; a region named on one object only ("solder joints")
+  makes the photo's other candidates unlikely, which the photo alone, under a dim light, cannot.
+  On validation keys of the default world this gave 86.3 average and 66.3 all-five Exact against
+  85.6 and 61.5 with the two read independently.
+- The target's surface is ``sum_{t, o} p(t, o) S[t, o]`` with ``S`` the training surfaces of
   each (target, object) pair; a pair never seen falls back to the target's surfaces when the
   target was only seen on one object (a region of that object) and to the object's otherwise (a
-  generic region takes the object's default surface).
+  generic region takes the object's default surface). The target's size class is read the same
+  way from the training sizes, falling back to the target's own sizes (a size belongs to the
+  region, not to the object); data without sizes leaves it unread (a posterior of no values).
 
 Every learned piece is kept as arrays (coefficients, intercepts, tables), so a model file holds
 it without pickling. The defaults were chosen on validation keys carved from the training side
@@ -39,7 +48,8 @@ from scanhd.intent.annotations import PHRASE_SLOTS, READ_SLOTS, Annotations
 Modalities = Literal["both", "image", "text"]
 OBJECT = "object"
 SURFACE = "surface"
-FIELDS: tuple[str, ...] = (*READ_SLOTS, OBJECT, SURFACE)
+SIZE = "size"
+FIELDS: tuple[str, ...] = (*READ_SLOTS, OBJECT, SURFACE, SIZE)
 """The fields a reader gives a posterior over, in this order."""
 
 DEFAULT_SEMANTIC_WEIGHT = 0.3
@@ -134,7 +144,14 @@ class IntentReader:
         )
         self.object_prior_ = _frequencies(objects, self.vocabularies_[OBJECT])
         self.photo_reader_ = self._photo_reader(image_embeddings, objects)
-        self.surface_table_ = self._surface_table(annotations)
+        self.compatibility_ = self._compatibility(annotations)
+        surfaces = annotations.surfaces
+        if not any(value is not None for value in surfaces):
+            raise ValueError("no training sample has a surface")
+        self.surface_table_ = self._attribute_table(SURFACE, surfaces, annotations, by_object=True)
+        self.size_table_ = self._attribute_table(
+            SIZE, annotations.size_column(), annotations, by_object=False
+        )
         return self
 
     def read_texts(self, text_embeddings: FloatArray) -> FloatArray:
@@ -174,10 +191,16 @@ class IntentReader:
             posteriors[name] = text_side[:, start : start + width]
             start += width
         fused = image_side * posteriors[OBJECT] / np.maximum(self.object_prior_, 1e-12)
-        posteriors[OBJECT] = _normalise(fused.astype(np.float32))
-        posteriors[SURFACE] = np.einsum(
-            "nt,no,tos->ns", posteriors["target"], posteriors[OBJECT], self.surface_table_
-        ).astype(np.float32)
+        joint = np.einsum(
+            "nt,no,to->nto", posteriors["target"], fused.astype(np.float32), self.compatibility_
+        )
+        joint /= np.maximum(joint.sum(axis=(1, 2), keepdims=True), 1e-30)
+        posteriors["target"] = joint.sum(axis=2).astype(np.float32)
+        posteriors[OBJECT] = joint.sum(axis=1).astype(np.float32)
+        posteriors[SURFACE] = np.einsum("nto,tos->ns", joint, self.surface_table_).astype(
+            np.float32
+        )
+        posteriors[SIZE] = np.einsum("nto,tos->ns", joint, self.size_table_).astype(np.float32)
         return posteriors
 
     def read(
@@ -202,6 +225,8 @@ class IntentReader:
             "text_weights": self.text_weights_,
             "object_prior": self.object_prior_,
             "surface_table": self.surface_table_,
+            "size_table": self.size_table_,
+            "compatibility": self.compatibility_,
             "photo.weights": self.photo_reader_.weights,
             "photo.bias": self.photo_reader_.bias,
             "settings": np.array(
@@ -220,6 +245,11 @@ class IntentReader:
 
     def load_state(self, arrays: Mapping[str, np.ndarray]) -> IntentReader:
         """Restore the arrays returned by :meth:`state`."""
+        if "compatibility" not in arrays:
+            raise ValueError(
+                "the readers were saved by an earlier version of the slots encoding (before the "
+                "target's size and the joint reading of target and object): retrain the model"
+            )
         settings = arrays["settings"]
         wanted = [self.semantic_weight, self.phrase_weight, self.phrase_temperature]
         if not np.allclose(settings, wanted):
@@ -227,6 +257,8 @@ class IntentReader:
         self.text_weights_ = arrays["text_weights"].astype(np.float32)
         self.object_prior_ = arrays["object_prior"].astype(np.float32)
         self.surface_table_ = arrays["surface_table"].astype(np.float32)
+        self.size_table_ = arrays["size_table"].astype(np.float32)
+        self.compatibility_ = arrays["compatibility"].astype(np.float32)
         self.photo_reader_ = Linear(
             arrays["photo.weights"].astype(np.float32), arrays["photo.bias"].astype(np.float32)
         )
@@ -311,33 +343,53 @@ class IntentReader:
         )
         return _normalise(mixed)
 
-    def _surface_table(self, annotations: Annotations) -> FloatArray:
-        """``S`` ``(T, O, S)``: the surface distribution of each (target, object) pair."""
-        surfaces = tuple(sorted({s for s in annotations.surfaces if s is not None}))
-        if not surfaces:
-            raise ValueError("no training sample has a surface")
-        self.vocabularies_[SURFACE] = surfaces
+    def _compatibility(self, annotations: Annotations) -> FloatArray:
+        """``C`` ``(T, O)``: 1 for a (target, object) pair training has seen, else the share of
+        the objects the target was seen on."""
         targets, objects = self.vocabularies_["target"], self.vocabularies_[OBJECT]
-        counts = np.zeros((len(targets), len(objects), len(surfaces)), dtype=np.float64)
-        for target, obj, surface in zip(
-            annotations.slots["target"], annotations.objects, annotations.surfaces, strict=True
+        seen = np.zeros((len(targets), len(objects)), dtype=np.float32)
+        for target, obj in zip(annotations.slots["target"], annotations.objects, strict=True):
+            if target is not None and obj is not None:
+                seen[targets.index(target), objects.index(obj)] = 1.0
+        share = seen.sum(axis=1, keepdims=True) / len(objects)
+        compatibility: FloatArray = np.where(seen > 0, 1.0, share).astype(np.float32)
+        return compatibility
+
+    def _attribute_table(
+        self,
+        name: str,
+        values: Sequence[str | None],
+        annotations: Annotations,
+        *,
+        by_object: bool,
+    ) -> FloatArray:
+        """``(T, O, V)``: the distribution of an attribute of the target region (its surface,
+        its size) for each (target, object) pair, with the back-off of the module docstring;
+        ``by_object`` lets a region seen on several objects take the object's distribution."""
+        vocabulary = tuple(sorted({value for value in values if value is not None}))
+        self.vocabularies_[name] = vocabulary
+        targets, objects = self.vocabularies_["target"], self.vocabularies_[OBJECT]
+        counts = np.zeros((len(targets), len(objects), len(vocabulary)), dtype=np.float64)
+        for target, obj, value in zip(
+            annotations.slots["target"], annotations.objects, values, strict=True
         ):
-            if target is not None and obj is not None and surface is not None:
-                counts[targets.index(target), objects.index(obj), surfaces.index(surface)] += 1
-        by_target, by_object = counts.sum(axis=1), counts.sum(axis=0)
+            if target is not None and obj is not None and value is not None:
+                counts[targets.index(target), objects.index(obj), vocabulary.index(value)] += 1
+        by_target, by_object_counts = counts.sum(axis=1), counts.sum(axis=0)
         table = np.zeros_like(counts)
         for t in range(len(targets)):
             on_one_object = (counts[t].sum(axis=1) > 0).sum() <= 1
             for o in range(len(objects)):
                 if counts[t, o].sum() > 0:
                     table[t, o] = counts[t, o]
-                elif on_one_object and by_target[t].sum() > 0:
+                elif (on_one_object or not by_object) and by_target[t].sum() > 0:
                     table[t, o] = by_target[t]
-                elif by_object[o].sum() > 0:
-                    table[t, o] = by_object[o]
+                elif by_object and by_object_counts[o].sum() > 0:
+                    table[t, o] = by_object_counts[o]
                 else:
                     table[t, o] = counts.sum(axis=(0, 1))
-        shares: FloatArray = (table / table.sum(axis=2, keepdims=True)).astype(np.float32)
+        totals = table.sum(axis=2, keepdims=True)
+        shares: FloatArray = (table / np.maximum(totals, 1e-12)).astype(np.float32)
         return shares
 
     def _prior(self, name: str) -> FloatArray:

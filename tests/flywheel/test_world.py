@@ -44,7 +44,8 @@ def pixels(world: Path, record: dict[str, Any]) -> np.ndarray[Any, np.dtype[np.f
 def test_manifest_lines_have_exactly_the_agreed_fields(small_records: list[dict[str, Any]]) -> None:
     assert len(small_records) == WORLD_SIZES["small"] * 27
     for record in small_records:
-        assert list(record) == list(FIELDS)
+        assert list(record) == [*FIELDS, "size"]
+        assert record["size"] in {"large", "small"}
         assert set(record["slots"]) == {"task", "coverage", "target", "detail"}
         assert all(isinstance(record[name], str) for name in set(FIELDS) - {"parameters", "slots"})
         assert record["lighting"] in {"full", "side", "dark"}

@@ -47,7 +47,7 @@ def make_intent_world(views: int = 6, seed: int = 0, noise: float = 0.25) -> Int
     centres = {obj: 2 * structure.normal(size=IMAGE_DIM).astype(np.float32) for obj in OBJECTS}
     rng = np.random.default_rng(seed)
     images, texts, targets, keys = [], [], [], []
-    slots, objects, surfaces = [], [], []
+    slots, objects, surfaces, sizes = [], [], [], []
     for obj in OBJECTS:
         for coverage in COVERAGES:
             for detail in DETAILS:
@@ -65,11 +65,13 @@ def make_intent_world(views: int = 6, seed: int = 0, noise: float = 0.25) -> Int
                         slots.append({"coverage": coverage, "detail": detail, "target": region})
                         objects.append(obj)
                         surfaces.append(surface)
+                        sizes.append(size)
     annotations = Annotations(
         {name: [row[name] for row in slots] for name in ("coverage", "detail", "target")},
         objects,
         surfaces,
         {region: words[region] for region in REGIONS},
+        sizes=sizes,
     )
     return IntentWorld(
         np.stack(images), np.stack(texts), np.asarray(targets, np.int64), annotations, keys

@@ -218,3 +218,16 @@ def test_a_slots_model_round_trips_with_its_readers(
         strict=True,
     ):
         np.testing.assert_array_equal(before, after)
+
+
+def test_a_slots_model_saved_before_the_size_reader_is_refused_with_retrain(
+    tmp_path: Path, profile: SensorProfile, intent_world: IntentWorld
+) -> None:
+    world = intent_world
+    model = ScanHDRecommender(profile, dim=1024, epochs=3).fit(
+        world.images, world.texts, world.targets, world.annotations
+    )
+    artifact.save(tmp_path / "slots.scanhd", model, manifest_of(model, len(world.targets)))
+    rewrite(tmp_path / "slots.scanhd", tmp_path / "older.scanhd", {}, "encoder.reader.compat")
+    with pytest.raises(ArtifactError, match=r"earlier version of the slots encoding.*retrain"):
+        artifact.load(tmp_path / "older.scanhd")

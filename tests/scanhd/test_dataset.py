@@ -61,6 +61,15 @@ def test_reads_samples_with_targets_and_hash(tmp_path: Path, profile: SensorProf
     assert dataset.column("key") == ["k0", "k0"]
     assert len(dataset.content_hash) == 64
     assert list(dataset.samples[0].to_json(root.resolve())) == list(FIELDS)
+    assert dataset.samples[0].size is None
+
+
+def test_the_size_is_optional_and_round_trips(tmp_path: Path, profile: SensorProfile) -> None:
+    root = _write(tmp_path, [_line(0, size="small"), _line(1)])
+    dataset = read_dataset(root, profile)
+    assert [sample.size for sample in dataset] == ["small", None]
+    assert dataset.samples[0].to_json(root.resolve())["size"] == "small"
+    assert "size" not in dataset.samples[1].to_json(root.resolve())
 
 
 @pytest.mark.parametrize(
@@ -86,6 +95,8 @@ def test_reads_samples_with_targets_and_hash(tmp_path: Path, profile: SensorProf
         (_line(1, image="../outside.png"), "line 2: field 'image': must stay inside"),
         (_line(1, id="s0"), "line 2: field 'id': duplicate id, first on line 1"),
         (_line(1, key=""), "line 2: field 'key': must be a non-empty string"),
+        (_line(1, size=" "), "line 2: field 'size': must be a non-empty string"),
+        (_line(1, size=3), "line 2: field 'size': must be a non-empty string"),
     ],
 )
 def test_bad_lines_name_file_line_and_field(

@@ -11,7 +11,7 @@ from scanhd.profile import SensorProfile
 from scanhd.recommender import ScanHDRecommender
 from scanhd.splits import key_split
 
-from .intent_world import COVERAGES, REGIONS, IntentWorld
+from .intent_world import COVERAGES, REGIONS, IntentWorld, make_intent_world
 
 
 @pytest.fixture(scope="module")
@@ -32,13 +32,18 @@ def reader(world: IntentWorld, sides: tuple[np.ndarray, np.ndarray]) -> IntentRe
     )
 
 
-def test_reader_reads_each_slot_object_and_surface_of_unseen_keys(
+def test_reader_reads_each_slot_object_surface_and_size_of_unseen_keys(
     world: IntentWorld, sides: tuple[np.ndarray, np.ndarray], reader: IntentReader
 ) -> None:
     test = sides[1]
     read = reader.read(world.images[test], world.texts[test])
     truth = world.annotations.select(test)
-    expected = {**truth.slots, "object": truth.objects, "surface": truth.surfaces}
+    expected = {
+        **truth.slots,
+        "object": truth.objects,
+        "surface": truth.surfaces,
+        "size": truth.sizes,
+    }
     for name in FIELDS:
         vocabulary = reader.vocabularies_[name]
         chosen = [vocabulary[i] for i in read[name].argmax(axis=1)]
@@ -95,6 +100,82 @@ def test_unseen_pair_takes_the_regions_or_the_objects_surface() -> None:
     alpha_face = table[targets.index("face"), objects.index("alpha")]
     assert surfaces[int(alpha_face.argmax())] == "dark"  # "face" is seen on beta only
     np.testing.assert_allclose(table.sum(axis=2), 1.0, rtol=1e-6)
+
+
+def test_a_region_only_one_object_has_tells_the_object_the_photo_leaves_open(
+    world: IntentWorld,
+) -> None:
+    # "rim" is trained on alpha only, "whole" on every object. A photo between alpha's and
+    # beta's that the photo reader reads as either is, with "rim" named, alpha's: only it has one.
+    regions, objects = (
+        np.array(world.annotations.slots["target"]),
+        np.array(world.annotations.objects),
+    )
+    train = np.flatnonzero((regions != "rim") | (objects == "alpha"))
+    reader = IntentReader().fit(
+        world.images[train], world.texts[train], world.annotations.select(train)
+    )
+    alpha_photo = world.images[objects == "alpha"].mean(axis=0)
+    beta_photo = world.images[objects == "beta"].mean(axis=0)
+    column = reader.vocabularies_["object"].index("alpha")
+
+    def photo_alone(t: float) -> float:
+        photo = ((1 - t) * alpha_photo + t * beta_photo).astype(np.float32)
+        return float(reader.read_images(photo[None])[0, column])
+
+    low_t, high_t = 0.0, 1.0  # alpha's belief falls from about 1 to about 0 on the way
+    for _ in range(60):
+        middle = (low_t + high_t) / 2
+        low_t, high_t = (middle, high_t) if photo_alone(middle) > 0.5 else (low_t, middle)
+    halfway = (1 - low_t) * alpha_photo + low_t * beta_photo
+    assert abs(reader.read_images(halfway[None].astype(np.float32))[0, column] - 0.5) < 0.1
+    # Instructions training has not seen (another draw of the wording noise).
+    fresh = make_intent_world(views=1, seed=5)
+    fresh_regions = np.array(fresh.annotations.slots["target"])
+    for region, low, high in (("rim", 0.9, 1.0), ("whole", 0.2, 0.8)):
+        rows = np.flatnonzero(fresh_regions == region)
+        photos = np.tile(halfway, (len(rows), 1)).astype(np.float32)
+        alpha = reader.read(photos, fresh.texts[rows])["object"][:, column]
+        assert low <= alpha.mean() <= high, (region, alpha.mean())
+
+
+def test_a_region_seen_only_in_global_scans_gets_its_local_range_by_its_size(
+    profile: SensorProfile, world: IntentWorld
+) -> None:
+    # Every local key of region "face" (large) is left out of training; "whole" (large) and
+    # "port" (small) are seen locally. Scanned locally, "face" takes the range of a large region,
+    # which the memories learn from the coverage x size binding.
+    regions = np.array(world.annotations.slots["target"])
+    coverage = np.array(world.annotations.slots["coverage"])
+    held = (regions == "face") & (coverage == "local")
+    train, test = np.flatnonzero(~held), np.flatnonzero(held)
+    local_large = world.targets[np.flatnonzero((regions == "whole") & (coverage == "local"))[0], 1]
+
+    model = ScanHDRecommender(profile, dim=2048, epochs=10).fit(
+        world.images[train],
+        world.texts[train],
+        world.targets[train],
+        world.annotations.select(train),
+    )
+    read = model.encoder_.reader_.read(world.images[test], world.texts[test])
+    assert read["size"][:, model.encoder_.reader_.vocabularies_["size"].index("large")].min() > 0.9
+    predicted = model.predict(world.images[test], world.texts[test])[:, 1]
+    assert (world.targets[test, 1] == local_large).all()
+    assert (predicted == local_large).mean() > 0.9
+
+
+def test_annotations_without_sizes_leave_the_size_unread(
+    world: IntentWorld, sides: tuple[np.ndarray, np.ndarray]
+) -> None:
+    train, test = sides
+    given = world.annotations.select(train)
+    without = Annotations(given.slots, given.objects, given.surfaces, given.phrases)
+    reader = IntentReader().fit(world.images[train], world.texts[train], without)
+    assert reader.vocabularies_["size"] == ()
+    assert reader.read(world.images[test], world.texts[test])["size"].shape == (len(test), 0)
+    encoder = IntentEncoder(dim=1100).fit(world.images[train], world.texts[train], without)
+    hypervectors = encoder.transform(world.images[test], world.texts[test])
+    assert np.isfinite(hypervectors).all() and np.abs(hypervectors).sum(axis=1).min() > 0
 
 
 def test_linear_readers_equal_scikit_learn_probabilities_also_for_two_classes() -> None:
