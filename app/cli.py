@@ -117,6 +117,12 @@ def _parser() -> argparse.ArgumentParser:
     evaluation.add_argument("--data", type=Path, help="data directory (default: the default world)")
     evaluation.add_argument("--seeds", type=int, default=3, help="seeds to average over")
     evaluation.add_argument(
+        "--jobs",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="fits run side by side in worker processes (default: one per core)",
+    )
+    evaluation.add_argument(
         "--quick", action="store_true", help="small world, small D, short curve: for tests"
     )
     evaluation.add_argument("--profile", default=DEFAULT_PROFILE, help="profile name or JSON file")
@@ -197,6 +203,8 @@ def _train(arguments: argparse.Namespace) -> None:
 def _evaluate(arguments: argparse.Namespace) -> None:
     if arguments.seeds < 1:
         raise DatasetError("--seeds", "must be at least 1")
+    if arguments.jobs < 1:
+        raise DatasetError("--jobs", "must be at least 1")
     profile = load_profile(arguments.profile)
     data = arguments.data or default_world(
         arguments.data_dir, "small" if arguments.quick else "default"
@@ -213,7 +221,9 @@ def _evaluate(arguments: argparse.Namespace) -> None:
     features = Features(images, texts, tuple(dataset.column("instruction")), annotations)
     config = QUICK_EVALUATION if arguments.quick else EvaluationConfig()
     config = replace(config, seeds=arguments.seeds)
-    raw = evaluate(dataset, features, profile, config, progress=not arguments.quiet)
+    raw = evaluate(
+        dataset, features, profile, config, progress=not arguments.quiet, jobs=arguments.jobs
+    )
     context = {
         "data": {
             "directory": str(data),

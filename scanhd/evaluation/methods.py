@@ -57,15 +57,21 @@ class ScanHDMethod:
         return recommender.predict(features.images, features.texts)
 
 
-def build_method(name: str, profile: SensorProfile, config: TrainingConfig, seed: int) -> Method:
-    """Any method of a report by name, seeded."""
+def build_method(
+    name: str,
+    profile: SensorProfile,
+    config: TrainingConfig,
+    seed: int,
+    hyperparameters: dict[str, Any] | None = None,
+) -> Method:
+    """Any method of a report by name, seeded; a baseline with ``hyperparameters`` set."""
     if name in SCANHD_METHODS:
         return ScanHDMethod(name, profile, replace(config, seed=seed), SCANHD_METHODS[name])
     if name == "scanhd_oracle_features":
         return OracleFeaturesMethod(name, profile, replace(config, seed=seed))
     if name == "ceiling_true_fields":
         return FieldLookupCeiling(name)
-    return build_baseline(name, seed)
+    return build_baseline(name, seed, **(hyperparameters or {}))
 
 
 ORACLE_FIELDS: tuple[str, ...] = (*READ_SLOTS, SURFACE, SIZE)

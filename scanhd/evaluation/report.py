@@ -53,6 +53,7 @@ def build_report(
             name: dict(zip(profile.names, map(float, values), strict=True))
             for name, values in sorted(raw["per_object"].items())
         },
+        "baseline_search": raw.get("search", {}),
         "training_samples": raw["sides"],
     }
 
@@ -111,10 +112,10 @@ def markdown(report: dict[str, Any], profile: SensorProfile, plots: Sequence[str
         "",
         "`unseen target name`: the test keys whose target region no training key names. "
         "Reference rows: `scanhd_oracle_features` feeds ScanHD's memories, readouts and "
-        "decoding the true slots and surface (one-hot) instead of embeddings, a check of what "
-        "the memories can hold; `ceiling_true_fields` is the learnable ceiling, the most "
-        "specific consistent lookup of the training keys' levels over the true slots and "
-        "surface (a region no training key names leaves its size unknown).",
+        "decoding the true slots, surface and size (one-hot) instead of embeddings, a check of "
+        "what the memories can hold; `ceiling_true_fields` is the learnable ceiling, the most "
+        "specific consistent lookup of the training keys' levels over the same true fields "
+        "(a value no training key has is no evidence).",
         "",
         *_breakdown_table(report.get("breakdown", {})),
         "",
@@ -123,15 +124,22 @@ def markdown(report: dict[str, Any], profile: SensorProfile, plots: Sequence[str
         "",
         *_binding_table(report["bindings"], report.get("default_binding")),
         "",
+        "## Baseline hyperparameters (the same validation keys)",
+        "",
+        "Each baseline is fitted, per seed, with the values below that scored best on the "
+        "validation keys (average Exact, then all-five Exact); the scores are over seeds.",
+        "",
+        *_search_table(report.get("baseline_search", {})),
+        "",
         "## Training choices (the same validation keys)",
         "",
         "Each row changes one default of the training configuration on the validation keys. "
         "The default reads the intent slots (coverage, detail, target region), the object and "
-        "the target's surface from the embeddings and encodes them as role-filler hypervectors "
-        "with pair bindings (the slots encoding); `projection encoding` is the earlier "
-        "default, a random-projection sign encoding of the embeddings themselves with readouts "
-        "by driver. The refinement margin is 0.15; the configuration is decoded jointly, one "
-        "that training has not shown paying 0.03.",
+        "the target's surface and size from the embeddings and encodes them as role-filler "
+        "hypervectors with pair bindings (the slots encoding); `projection encoding` is the "
+        "earlier default, a random-projection sign encoding of the embeddings themselves with "
+        "readouts by driver. The refinement margin is 0.15; the configuration is decoded "
+        "jointly, one that training has not shown paying 0.03.",
         "",
         *_choice_table(report["choices"]),
         "",
@@ -244,6 +252,26 @@ def _choice_table(choices: dict[str, Any]) -> list[str]:
             f"| {choice} | {_pm(summary['average']['exact'])} | "
             f"{_pm(summary['all_five']['exact'])} |"
         )
+    return lines
+
+
+def _search_table(search: dict[str, Any]) -> list[str]:
+    if not search:
+        return ["(no baseline searched)"]
+    lines = [
+        "| baseline | values | average Exact | all-five Exact | chosen on seeds |",
+        "|---|---|---|---|---|",
+    ]
+    for name, entry in search.items():
+        for candidate in entry["candidates"]:
+            values = ", ".join(f"{k}={v}" for k, v in candidate["hyperparameters"].items())
+            seeds = [
+                str(i) for i, c in enumerate(entry["chosen"]) if c == candidate["hyperparameters"]
+            ]
+            lines.append(
+                f"| {name} | {values} | {_pm(candidate['average'])} | "
+                f"{_pm(candidate['all_five'])} | {', '.join(seeds) or '-'} |"
+            )
     return lines
 
 

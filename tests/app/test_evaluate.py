@@ -4,6 +4,7 @@ from pathlib import Path
 import pytest
 
 from app.cli import main
+from scanhd.baselines import BASELINES, candidates
 from scanhd.evaluation import SPLITS
 from scanhd.evaluation.methods import METHODS
 from scanhd.profile import load_profile
@@ -25,6 +26,8 @@ def quick_report(
             "--data-dir",
             str(data_dir),
             "--seeds",
+            "2",
+            "--jobs",
             "2",
             "--quiet",
         ]
@@ -78,16 +81,35 @@ def test_evaluation_is_repeatable(
                 str(data_dir),
                 "--seeds",
                 "2",
+                "--jobs",
+                "1",
                 "--quiet",
             ]
         )
         == 0
     )
-    first = json.loads((quick_report / "report.json").read_text())["splits"]
-    second = json.loads((again / "report.json").read_text())["splits"]
+    # Run again in this process instead of two workers: the same figures.
+    first = json.loads((quick_report / "report.json").read_text())
+    second = json.loads((again / "report.json").read_text())
     for split in SPLITS:
-        for method in ("scanhd", "text_lr", "rule_lookup", "early_fusion"):
-            assert first[split][method]["average"] == second[split][method]["average"]
+        for method in METHODS:
+            assert (
+                first["splits"][split][method]["average"]["exact"]
+                == second["splits"][split][method]["average"]["exact"]
+            ), (split, method)
+    assert first["baseline_search"] == second["baseline_search"]
+
+
+def test_each_baseline_is_fitted_with_the_values_best_on_validation(quick_report: Path) -> None:
+    search = json.loads((quick_report / "report.json").read_text())["baseline_search"]
+    assert set(search) == {name for name in BASELINES if len(candidates(name)) > 1}
+    for name, entry in search.items():
+        tried = [candidate["hyperparameters"] for candidate in entry["candidates"]]
+        assert tried == candidates(name)
+        assert len(entry["chosen"]) == 2 and all(choice in tried for choice in entry["chosen"])
+    text = (quick_report / "report.md").read_text()
+    assert "## Baseline hyperparameters (the same validation keys)" in text
+    assert "| text_lr | c=10.0 |" in text
 
 
 def test_missing_manifest_fails_without_a_partial_report(

@@ -2,12 +2,12 @@ import numpy as np
 import pytest
 import torch
 
-from scanhd.baselines import BASELINES, Features, Method, build_baseline
+from scanhd.baselines import BASELINES, SEARCH, Features, Method, build_baseline, candidates
 from scanhd.baselines.lookup import normalise_instruction
 from scanhd.errors import NotFittedError
 
 TEXT_DRIVEN, INTERACTION, IMAGE_DRIVEN = (0, 1), 2, (3, 4)
-SEEDED = ("obs_only", "early_fusion", "late_fusion", "torchhd")
+SEEDED = ("obs_only", "early_fusion", "late_fusion", "torchhd", "hgb_fusion")
 
 # Each text cluster is one inspection target; the instruction wording varies by template only,
 # and the variants differ in case and punctuation so that the lookup must normalise them.
@@ -86,6 +86,7 @@ def test_registry_names_match_the_methods() -> None:
         "early_fusion",
         "late_fusion",
         "torchhd",
+        "hgb_fusion",
     }
     for name in BASELINES:
         assert build_baseline(name, seed=0).name == name
@@ -125,6 +126,25 @@ def test_observation_only_learns_the_photo_parameters_through_the_lighting(
     scores = accuracy["obs_only"]
     assert scores[list(IMAGE_DRIVEN)].min() > 0.95, scores
     assert scores[list(TEXT_DRIVEN)].max() < 0.5, scores
+
+
+def test_hyperparameters_reach_the_baseline_and_every_searched_one_exists() -> None:
+    assert build_baseline("text_lr", seed=0, c=10.0).c == 10.0  # type: ignore[attr-defined]
+    assert candidates("rule_lookup") == [{}]
+    assert candidates("text_lr") == [{"c": 0.1}, {"c": 1.0}, {"c": 10.0}]
+    for name, grid in SEARCH.items():
+        for candidate in candidates(name):
+            method = build_baseline(name, seed=0, **candidate)
+            assert all(getattr(method, key) == value for key, value in candidate.items())
+        assert all(len(values) > 1 for values in grid.values())
+    with pytest.raises(TypeError):
+        build_baseline("text_knn", seed=0, c=1.0)
+
+
+def test_boosted_trees_learn_the_text_and_photo_parameters(accuracy: dict[str, np.ndarray]) -> None:
+    scores = accuracy["hgb_fusion"]
+    assert scores[list(TEXT_DRIVEN)].min() > 0.9, scores
+    assert scores[list(IMAGE_DRIVEN)].min() > 0.9, scores
 
 
 def test_early_fusion_learns_every_parameter_including_the_interaction(
