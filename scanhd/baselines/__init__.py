@@ -33,16 +33,18 @@ BASELINES: dict[str, Callable[..., Method]] = {
 
 SEARCH: dict[str, dict[str, tuple[Any, ...]]] = {
     "text_lr": {"c": (0.1, 1.0, 10.0)},
-    "text_knn": {"k": (1, 5, 15)},
+    "text_knn": {"k": (1, 54, 135)},
     "obs_only": {"head": ("mlp", "logistic")},
     "early_fusion": {"hidden": (128, 512)},
     "late_fusion": {"image_head": ("mlp", "logistic")},
-    "torchhd": {"epochs": (5, 20)},
+    "torchhd": {"dim": (2_000, 10_000)},
     "hgb_fusion": {"text_components": (16, 48)},
 }
-"""Values tried per hyperparameter: the strength of a regression, the neighbours of a vote,
-the width or kind of a network, the refinement of the peer memories, the text detail trees
-see. The lookup table has none."""
+"""Values tried per hyperparameter: the strength of a regression, the neighbours of a vote
+(the 27 views of a key share one instruction, so ``k`` counts about 1, 2 and 5 instructions),
+the width or kind of a network, the dimension of the peer's hypervectors (its refinement
+epochs, 5 or 20, scored alike on validation keys: it stops erring within five), the text
+detail trees see. The lookup table has none."""
 
 
 def candidates(name: str) -> list[dict[str, Any]]:

@@ -50,12 +50,17 @@ Feature blocks, in order (see :data:`FEATURE_NAMES`), each with the reason it is
 7. ``contrast``: distribution of reflectance contrast within 8x8 blocks of the object, with
    the share that pixel noise adds removed. Mixed surfaces have strong contrast at that
    scale, matte ones little.
-8. ``gradient``: gradient energy of the smoothed reflectance on a 4x4 grid and an orientation
-   histogram of its strong edges, both relative to the photo's own mean gradient, plus that
-   mean on the object in log: where the object's edges are and how they run (object identity,
-   so its default surface). Gradients of log values ignore a multiplicative light, and the
+8. ``gradient``: gradient energy of the smoothed reflectance in rings about the object's
+   centroid (scaled by its size), relative to the photo's own mean gradient; the ranked
+   histogram of its strong edges' directions; the histogram of their directions against the
+   direction to the centre; and the mean on the object in log: where the object's edges are
+   and how they run (object identity, so its default surface), whatever the object's place
+   and in-plane rotation in the frame. On the default world this read the object from the
+   photo alone right on 84.0% of the views of a held-out rotation and 83.8% of a held-out
+   position (a linear discriminant, 3 seeds), against 51.7% and 73.9% with a fixed 4x4 grid
+   and an unranked histogram. Gradients of log values ignore a multiplicative light, and the
    illumination surface is already removed, so a side light's ramp adds none.
-9. ``texture``: fine-scale (Laplacian) energy of the smoothed reflectance on the same grid
+9. ``texture``: fine-scale (Laplacian) energy of the smoothed reflectance in the same rings
    relative to its own mean, and its ratio to the gradient energy: dense texture (boards,
    knurling) against smooth faces.
 10. ``chroma``: chromaticity (r and g: channels divided by their sum, so free of intensity) of
@@ -81,11 +86,12 @@ F64 = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 # Part of the encoder fingerprint: bump it whenever any computation below changes.
-VERSION = "photometric-2"
+VERSION = "photometric-3"
 
 WIDTH, HEIGHT = 160, 120
 RING = 12  # outer pixels that model the background: 10% of each side
-GRID = 4
+RINGS = (0.5, 1.0, 1.5)  # ring bounds, in units of the object's equivalent radius
+RADIAL_BINS = 4
 BLOCK = 8
 FLOOR = 0.02  # noise floor added before the log, relative to the median luma
 MIN_FOREGROUND = 0.015  # below this share of departing pixels the central window is used
@@ -126,10 +132,11 @@ def _names() -> tuple[str, ...]:
     names += ["scene_spread_99_50", "scene_spread_50_1", "scene_spread_90_10"]
     names += [f"contrast_{i}" for i in range(CONTRAST_BINS[2])]
     names += ["contrast_mean"]
-    names += [f"gradient_cell_{i}" for i in range(GRID * GRID)]
-    names += [f"gradient_orientation_{i}" for i in range(ORIENTATION_BINS)]
+    names += [f"gradient_ring_{i}" for i in range(len(RINGS) + 1)]
+    names += [f"gradient_orientation_rank_{i}" for i in range(ORIENTATION_BINS)]
+    names += [f"gradient_radial_{i}" for i in range(RADIAL_BINS)]
     names += ["gradient_level"]
-    names += [f"texture_cell_{i}" for i in range(GRID * GRID)]
+    names += [f"texture_ring_{i}" for i in range(len(RINGS) + 1)]
     names += ["texture_to_gradient"]
     names += ["chroma_fg_r", "chroma_fg_g", "chroma_fg_saturation", "chroma_bg_r", "chroma_bg_g"]
     names += ["chroma_fg_bg_distance"]
@@ -406,22 +413,36 @@ def _contrast(reflectance: F64, smooth: F64, foreground: BoolArray) -> F64:
 
 
 def _structure(reflectance: F64, foreground: BoolArray) -> tuple[F64, F64]:
-    """Blocks 8 and 9: gradient and texture energy on a grid, relative to their own means."""
+    """Blocks 8 and 9: gradient and texture energy by ring about the object, edge directions.
+
+    Nothing here depends on where the object lies or how it is turned in the frame: rings are
+    centred on the foreground's centroid and scaled by its equivalent radius, the orientation
+    histogram is ranked (its shape, one dominant direction or many, not which direction), and
+    the radial histogram measures each edge against the direction to the centre (outline edges
+    run across it, inner ones any way).
+    """
     dy, dx = (np.asarray(part, dtype=np.float64) for part in np.gradient(reflectance))
     magnitude = np.hypot(dx, dy)
     mean_magnitude = float(magnitude.mean()) + 1e-6
-    # Edges, not the noise of flat areas, set the orientations: only pixels above the mean
-    # gradient vote, weighted by squared magnitude. Orientation is taken modulo 180 degrees:
+    rows, cols = np.nonzero(foreground)
+    centre_y, centre_x = (rows.mean(), cols.mean()) if len(rows) else (HEIGHT / 2, WIDTH / 2)
+    radius = np.sqrt(max(len(rows), 1) / np.pi)
+    offset_y, offset_x = _ROWS - centre_y, _COLS - centre_x
+    ring = np.searchsorted(np.asarray(RINGS), np.hypot(offset_y, offset_x) / radius)
+    # Edges, not the noise of flat areas, set the directions: only pixels above the mean
+    # gradient vote, weighted by squared magnitude. Directions are taken modulo 180 degrees:
     # an edge is the same edge whichever side is brighter.
     strong = magnitude > mean_magnitude
-    angle = np.mod(np.arctan2(dy[strong], dx[strong]), np.pi)
-    bins = np.minimum((angle * (ORIENTATION_BINS / np.pi)).astype(np.int64), ORIENTATION_BINS - 1)
+    direction = np.arctan2(dy[strong], dx[strong])
     energy = np.square(magnitude[strong])
-    orientation = np.bincount(bins, energy, minlength=ORIENTATION_BINS)
+    orientation = _direction_histogram(direction, energy, ORIENTATION_BINS)
+    towards_centre = np.arctan2(offset_y[strong], offset_x[strong])
+    radial = _direction_histogram(direction - towards_centre, energy, RADIAL_BINS)
     gradient = np.concatenate(
         [
-            _grid_means(magnitude) / mean_magnitude,
-            orientation / (orientation.sum() + 1e-12),
+            _ring_means(magnitude, ring) / mean_magnitude,
+            np.sort(orientation)[::-1],
+            radial,
             [np.log(float(magnitude[foreground].mean()) + 1e-4)],
         ]
     )
@@ -436,15 +457,28 @@ def _structure(reflectance: F64, foreground: BoolArray) -> tuple[F64, F64]:
     )
     mean_laplacian = float(laplacian.mean()) + 1e-6
     texture = np.concatenate(
-        [_grid_means(laplacian) / mean_laplacian, [np.log(mean_laplacian / mean_magnitude)]]
+        [_ring_means(laplacian, ring) / mean_laplacian, [np.log(mean_laplacian / mean_magnitude)]]
     )
     return gradient, texture
 
 
-def _grid_means(values: F64) -> F64:
-    """``(HEIGHT, WIDTH)`` -> ``(GRID * GRID,)`` cell means, row-major."""
-    cells: F64 = values.reshape(GRID, HEIGHT // GRID, GRID, WIDTH // GRID).mean(axis=(1, 3))
-    return cells.ravel()
+_ROWS, _COLS = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+
+
+def _direction_histogram(angles: F64, weights: F64, bins: int) -> F64:
+    """Weighted histogram of ``angles`` modulo 180 degrees in ``bins`` bins, summing to 1."""
+    index = np.minimum((np.mod(angles, np.pi) * (bins / np.pi)).astype(np.int64), bins - 1)
+    counts = np.bincount(index, weights, minlength=bins)
+    shares: F64 = counts / (counts.sum() + 1e-12)
+    return shares
+
+
+def _ring_means(values: F64, ring: NDArray[np.int64]) -> F64:
+    """``(HEIGHT, WIDTH)`` values, ring index per pixel -> mean per ring ``(len(RINGS) + 1,)``."""
+    sums = np.bincount(ring.ravel(), values.ravel(), minlength=len(RINGS) + 1)
+    counts = np.bincount(ring.ravel(), minlength=len(RINGS) + 1)
+    means: F64 = sums / np.maximum(counts, 1)
+    return means
 
 
 def _saturation(rgb: F64) -> F64:

@@ -194,3 +194,38 @@ def test_describes_a_640x480_photo_in_a_few_milliseconds() -> None:
         timings.append(time.perf_counter() - start)
     # Budget 5 ms; the bound leaves room for a loaded CI machine.
     assert float(np.median(timings)) < 0.025
+
+
+def _striped_part(angle: float, striped: bool, shift: tuple[int, int] = (0, 0)) -> Image.Image:
+    """A grey part on a light table, striped or plain, turned by ``angle`` degrees in the frame
+    and moved by ``shift`` pixels."""
+    part = np.full((180, 260), 0.35)
+    if striped:
+        part[::24, :] = 0.05
+        part[1::24, :] = 0.05
+        part[2::24, :] = 0.05
+    tile = Image.fromarray((part * 255).astype(np.uint8)).convert("RGBA")
+    turned = tile.rotate(angle, expand=True, resample=Image.Resampling.BILINEAR)
+    canvas = Image.new("RGBA", (WIDTH, HEIGHT), (190, 190, 190, 255))
+    corner = ((WIDTH - turned.width) // 2 + shift[0], (HEIGHT - turned.height) // 2 + shift[1])
+    canvas.alpha_composite(turned, corner)
+    return canvas.convert("RGB")
+
+
+def test_the_part_s_edges_are_described_whatever_its_place_and_rotation_in_the_frame() -> None:
+    descriptor = PhotometricDescriptor()
+    structure = [
+        i
+        for i, name in enumerate(FEATURE_NAMES)
+        if name.startswith(("gradient_", "texture_")) and name != "gradient_level"
+    ]
+
+    def edges(angle: float, striped: bool, shift: tuple[int, int] = (0, 0)) -> np.ndarray:
+        return descriptor.describe(_striped_part(angle, striped, shift))[structure]
+
+    upright = edges(0, True)
+    moved = [edges(40, True), edges(115, True), edges(0, True, (60, -40))]
+    plain = edges(0, False)
+    other_part = np.linalg.norm(upright - plain)
+    for view in moved:
+        assert np.linalg.norm(upright - view) < 0.5 * other_part
