@@ -145,17 +145,41 @@ def holding(session: Session, item_id: str, reviewer: str) -> ReviewItem:
     return item
 
 
+def settle(session: Session, item_id: str, reviewer: str) -> ReviewItem:
+    """Close the item for ``reviewer``'s verdict, if they hold an unexpired claim on it.
+
+    One conditional update on (holder, status, lease) does it, so that of two verdicts sent
+    at once exactly one closes the item: the database lets the second update wait for the
+    first's commit and then find nothing to change (:class:`ConflictError`). A verdict takes
+    the item first and writes its rows after, in the same transaction.
+    """
+    now = utc_now()
+    result = session.execute(
+        update(ReviewItem)
+        .where(
+            ReviewItem.id == item_id,
+            ReviewItem.status == "claimed",
+            ReviewItem.claimed_by == reviewer,
+            ReviewItem.lease_expires_at >= now,
+        )
+        .values(status="done", closed_at=now, lease_expires_at=None)
+        .execution_options(synchronize_session=False)
+    )
+    item = get_item(session, item_id)
+    session.refresh(item)
+    if result.rowcount != 1:  # type: ignore[attr-defined]
+        if item.status == "done":
+            raise ConflictError(f"review item {item_id} is already decided")
+        raise ConflictError(f"review item {item_id} is not claimed by {reviewer}; claim it first")
+    return item
+
+
 def release(session: Session, item_id: str, reviewer: str) -> ReviewItem:
     """Give the item back to the queue (a skip)."""
     item = holding(session, item_id, reviewer)
     item.status, item.claimed_by, item.lease_expires_at = "open", None, None
     session.flush()
     return item
-
-
-def close(session: Session, item: ReviewItem) -> None:
-    item.status, item.closed_at, item.lease_expires_at = "done", utc_now(), None
-    session.flush()
 
 
 def depth(session: Session) -> int:

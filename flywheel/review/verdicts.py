@@ -65,7 +65,7 @@ def decide(
 ) -> VerdictOutcome:
     """Apply a verdict to an item the reviewer holds (else :class:`ConflictError`)."""
     _validate(verdict, profile)
-    item = queue.holding(session, item_id, reviewer)
+    item = queue.settle(session, item_id, reviewer)
     sample = _subject(session, item, verdict, reviewer)
     requeued = None
     note = "; ".join(f"{entry.criterion}: {entry.note}" for entry in verdict.feedback) or None
@@ -105,7 +105,7 @@ def decide(
         revision_id=revision_id,
     )
     session.add(row)
-    queue.close(session, item)
+    session.flush()
     return VerdictOutcome(row, sample, requeued)
 
 

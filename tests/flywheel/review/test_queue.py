@@ -164,6 +164,61 @@ def test_a_verdict_needs_the_callers_claim(
         )
 
 
+def race_verdicts(
+    sessions: sessionmaker[Session], profile: SensorProfile, item_id: str
+) -> dict[str, str]:
+    """The holder sends accept and reject at the same moment: each decision's outcome."""
+    barrier = threading.Barrier(2)
+    outcomes: dict[str, str] = {}
+
+    def send(decision: str) -> None:
+        barrier.wait()
+        try:
+            with transaction(sessions) as session:
+                decide(
+                    session,
+                    item_id,
+                    "ana",
+                    VerdictInput(decision),
+                    profile=profile,
+                    check_sample=failing_physical,
+                )
+            outcomes[decision] = "done"
+        except ConflictError as exc:
+            outcomes[decision] = str(exc)
+
+    threads = [threading.Thread(target=send, args=(d,)) for d in ("accept", "reject")]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    return outcomes
+
+
+def test_two_verdicts_sent_at_once_settle_the_item_once(
+    sessions: sessionmaker[Session], tmp_path: Path, profile: SensorProfile
+) -> None:
+    for item_id in queued(sessions, tmp_path, 8):
+        with transaction(sessions) as session:
+            queue.claim(session, item_id, "ana")
+        outcomes = race_verdicts(sessions, profile, item_id)
+        assert list(outcomes.values()).count("done") == 1, outcomes
+        assert any("already decided" in text for text in outcomes.values()), outcomes
+        with sessions() as session:
+            verdicts = session.scalars(select(Verdict).where(Verdict.item_id == item_id)).all()
+            assert len(verdicts) == 1
+            item = session.get(ReviewItem, item_id)
+            assert item is not None and item.status == "done"
+            sample = session.get(Sample, item.sample_id)
+            assert sample is not None
+            winner = "canonical" if outcomes["accept"] == "done" else "rejected"
+            assert sample.status == winner
+            history = samples.history(session, sample.id)
+            # After the row's creation, one change of status: the winner's.
+            changes = [event.changes.get("status") for event in history[1:]]
+            assert changes == [["candidate", winner]]
+
+
 def decided(
     sessions: sessionmaker[Session],
     item_id: str,
