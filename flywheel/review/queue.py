@@ -7,6 +7,7 @@ to the queue without anyone releasing it.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 from typing import Any
@@ -125,13 +126,7 @@ def claim(
         .values(status="claimed", claimed_by=reviewer, lease_expires_at=now + lease)
         .execution_options(synchronize_session=False)
     )
-    item = get_item(session, item_id)
-    session.refresh(item)
-    if result.rowcount != 1:  # type: ignore[attr-defined]
-        if item.status == "done":
-            raise ConflictError(f"review item {item_id} is already decided")
-        raise ConflictError(f"review item {item_id} is claimed by {item.claimed_by}")
-    return item
+    return _changed(session, item_id, result, lambda item: f"is claimed by {item.claimed_by}")
 
 
 def holding(session: Session, item_id: str, reviewer: str) -> ReviewItem:
@@ -165,12 +160,22 @@ def settle(session: Session, item_id: str, reviewer: str) -> ReviewItem:
         .values(status="done", closed_at=now, lease_expires_at=None)
         .execution_options(synchronize_session=False)
     )
+    return _changed(
+        session, item_id, result, lambda item: f"is not claimed by {reviewer}; claim it first"
+    )
+
+
+def _changed(
+    session: Session, item_id: str, result: Any, refusal: Callable[[ReviewItem], str]
+) -> ReviewItem:
+    """The item after a conditional update; :class:`ConflictError` if it changed nothing
+    (``refusal`` says why, unless the item is already decided)."""
     item = get_item(session, item_id)
     session.refresh(item)
-    if result.rowcount != 1:  # type: ignore[attr-defined]
+    if result.rowcount != 1:
         if item.status == "done":
             raise ConflictError(f"review item {item_id} is already decided")
-        raise ConflictError(f"review item {item_id} is not claimed by {reviewer}; claim it first")
+        raise ConflictError(f"review item {item_id} {refusal(item)}")
     return item
 
 

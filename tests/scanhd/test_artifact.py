@@ -202,15 +202,25 @@ def test_a_model_saved_before_the_slots_encoding_loads_as_the_projection_it_was(
         artifact.load(tmp_path / "misread.scanhd")
 
 
-def test_a_slots_model_round_trips_with_its_readers(
-    tmp_path: Path, profile: SensorProfile, intent_world: IntentWorld
-) -> None:
+@pytest.fixture(scope="module")
+def saved_slots(
+    tmp_path_factory: pytest.TempPathFactory, profile: SensorProfile, intent_world: IntentWorld
+) -> tuple[Path, ScanHDRecommender]:
     world = intent_world
     model = ScanHDRecommender(profile, dim=1024, epochs=3).fit(
         world.images, world.texts, world.targets, world.annotations
     )
-    artifact.save(tmp_path / "slots.scanhd", model, manifest_of(model, len(world.targets)))
-    loaded = artifact.load(tmp_path / "slots.scanhd").recommender
+    path = tmp_path_factory.mktemp("slots") / "slots.scanhd"
+    artifact.save(path, model, manifest_of(model, len(world.targets)))
+    return path, model
+
+
+def test_a_slots_model_round_trips_with_its_readers(
+    saved_slots: tuple[Path, ScanHDRecommender], intent_world: IntentWorld
+) -> None:
+    world = intent_world
+    path, model = saved_slots
+    loaded = artifact.load(path).recommender
     assert loaded.encoding == "slots"
     for before, after in zip(
         model.scores(world.images, world.texts),
@@ -221,13 +231,8 @@ def test_a_slots_model_round_trips_with_its_readers(
 
 
 def test_a_slots_model_saved_before_the_size_reader_is_refused_with_retrain(
-    tmp_path: Path, profile: SensorProfile, intent_world: IntentWorld
+    saved_slots: tuple[Path, ScanHDRecommender], tmp_path: Path
 ) -> None:
-    world = intent_world
-    model = ScanHDRecommender(profile, dim=1024, epochs=3).fit(
-        world.images, world.texts, world.targets, world.annotations
-    )
-    artifact.save(tmp_path / "slots.scanhd", model, manifest_of(model, len(world.targets)))
-    rewrite(tmp_path / "slots.scanhd", tmp_path / "older.scanhd", {}, "encoder.reader.compat")
+    rewrite(saved_slots[0], tmp_path / "older.scanhd", {}, "encoder.reader.compat")
     with pytest.raises(ArtifactError, match=r"earlier version of the slots encoding.*retrain"):
         artifact.load(tmp_path / "older.scanhd")
