@@ -1,4 +1,6 @@
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -68,27 +70,25 @@ def test_evaluation_is_repeatable(
     quick_report: Path, small_world: Path, data_dir: Path, tmp_path: Path
 ) -> None:
     again = tmp_path / "again"
-    assert (
-        main(
-            [
-                "evaluate",
-                "--quick",
-                "--data",
-                str(small_world),
-                "--out",
-                str(again),
-                "--data-dir",
-                str(data_dir),
-                "--seeds",
-                "2",
-                "--jobs",
-                "1",
-                "--quiet",
-            ]
-        )
-        == 0
-    )
-    # Run again in this process instead of two workers: the same figures.
+    arguments = [
+        "evaluate",
+        "--quick",
+        "--data",
+        str(small_world),
+        "--out",
+        str(again),
+        "--data-dir",
+        str(data_dir),
+        "--seeds",
+        "2",
+        "--jobs",
+        "1",
+        "--quiet",
+    ]
+    # A fresh process, as a user runs it; this one has run the service tests before.
+    command = f"from app.cli import main; raise SystemExit(main({arguments!r}))"
+    assert subprocess.run([sys.executable, "-c", command], check=False).returncode == 0
+    # Every fit in that one process instead of two workers: the same figures.
     first = json.loads((quick_report / "report.json").read_text())
     second = json.loads((again / "report.json").read_text())
     for split in SPLITS:
