@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+from selenium.common.exceptions import WebDriverException
 from selenium.webdriver.common.by import By
 from selenium.webdriver.remote.webdriver import WebDriver
 from selenium.webdriver.support.expected_conditions import staleness_of
@@ -19,7 +20,9 @@ def follow(browser: WebDriver, by: str, selector: str) -> None:
     """Click a link or submit button and wait until the next page has replaced this one."""
     page = browser.find_element(By.TAG_NAME, "html")
     browser.find_element(by, selector).click()
-    WebDriverWait(browser, 10).until(staleness_of(page))
+    # While the old document is torn down Chromium may answer "node does not belong to the
+    # document" instead of "stale element"; polling on reaches the stale answer.
+    WebDriverWait(browser, 10, ignored_exceptions=(WebDriverException,)).until(staleness_of(page))
 
 
 def sign_in(browser: WebDriver, live: LiveServer) -> None:
