@@ -142,10 +142,7 @@ def evaluate(
     }
     with _Runner(dataset, features, profile, jobs, progress) as runner:
         search = _search(config, validation, runner)
-        chosen = {
-            (name, seed): max(tried, key=lambda entry: entry[1])[0]
-            for (name, seed), tried in search.items()
-        }
+        chosen = {key: _best(tried) for key, tried in search.items()}
         plan = list(_plan(config))
         fits: list[Fit | None] = []
         for kind, split, seed, method, detail in plan:
@@ -201,6 +198,11 @@ def _search(
         score = (run.metrics["average"]["exact"], run.metrics["all_five"]["exact"])
         search[(name, seed)].append((candidate, score))
     return dict(search)
+
+
+def _best(tried: list[tuple[dict[str, Any], tuple[float, float]]]) -> dict[str, Any]:
+    """The candidate with the best validation (average, all-five) Exact; the first on a tie."""
+    return max(tried, key=lambda entry: entry[1])[0]
 
 
 def _assemble(
@@ -269,7 +271,7 @@ def _search_summary(search: Search, seeds: int) -> dict[str, Any]:
                 }
                 for i, (candidate, _) in enumerate(per_seed[0])
             ],
-            "chosen": [max(tried, key=lambda entry: entry[1])[0] for tried in per_seed],
+            "chosen": [_best(tried) for tried in per_seed],
         }
     return summary
 
