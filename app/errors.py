@@ -16,6 +16,7 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import OperationalError
 from starlette.exceptions import HTTPException
 
+from app.deps import get_state
 from flywheel.errors import (
     AuthenticationError,
     ConflictError,
@@ -130,6 +131,7 @@ async def _http_error(request: Request, exc: Exception) -> JSONResponse:
 
 
 async def _database_error(request: Request, exc: Exception) -> JSONResponse:
-    logger.warning("database unavailable: %s", str(exc).splitlines()[0])
+    # Logged once per outage by the worker's OutageLog, not once per failed request.
+    get_state(request).outage.failed("request", exc)
     body = error_body("database_unavailable", "the database is unavailable; retry shortly")
     return JSONResponse(body, status_code=503, headers={"Retry-After": "1"})

@@ -3,7 +3,9 @@
 Retraining never runs on a request thread: a request only takes the database lease (so a
 second request gets 409 at once, on any replica) and a background thread does the work. When
 the candidate is promoted, this worker swaps to it immediately; the others follow through the
-registry's poll.
+registry's poll. While the database is unreachable the trigger backs off (doubling its wait up
+to ``TRIGGER_BACKOFF_MAX_S``) and reports to the worker's :class:`OutageLog` instead of logging
+each attempt.
 """
 
 from __future__ import annotations
@@ -13,8 +15,10 @@ import threading
 import time
 
 from sqlalchemy import func, select
+from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.outage import OutageLog
 from app.registry import ModelRegistry
 from app.settings import Settings
 from flywheel.errors import ConflictError
@@ -30,6 +34,9 @@ from scanhd.profile import SensorProfile
 logger = logging.getLogger("scanhd.flywheel")
 
 TRIGGER_POLL_S = 1.0
+TRIGGER_BACKOFF_MAX_S = 30.0
+"""Longest wait between the trigger's attempts while they fail: an outage's end is noticed by
+the model follower at once, and a retrain that starts 30 s late loses nothing."""
 
 
 class FlywheelRuntime:
@@ -42,8 +49,10 @@ class FlywheelRuntime:
         registry: ModelRegistry,
         settings: Settings,
         checker: StoreChecker,
+        outage: OutageLog,
     ) -> None:
         self._sessions = sessions
+        self._outage = outage
         self._settings = settings
         self._registry = registry
         self.checker = checker
@@ -108,8 +117,12 @@ class FlywheelRuntime:
                 logger.info("a full retrain is due; another retrain is running")
 
     def _trigger(self) -> None:
+        backoff = 0.0
         while not self._stop.is_set():
-            self._wake.wait(TRIGGER_POLL_S)
+            if backoff:
+                self._stop.wait(backoff)  # a wake-up does not cut a backoff short
+            else:
+                self._wake.wait(TRIGGER_POLL_S)
             self._wake.clear()
             if self._stop.is_set():
                 return
@@ -117,9 +130,17 @@ class FlywheelRuntime:
                 if self._due():
                     self.request_retrain("incremental", "auto")
             except ConflictError:
+                pass
+            except SQLAlchemyError as exc:
+                self._outage.failed("retrain trigger", exc)
+                backoff = min(2 * backoff or TRIGGER_POLL_S, TRIGGER_BACKOFF_MAX_S)
                 continue
             except Exception:
                 logger.exception("automatic retrain could not start")
+                backoff = min(2 * backoff or TRIGGER_POLL_S, TRIGGER_BACKOFF_MAX_S)
+                continue
+            self._outage.recovered()
+            backoff = 0.0
 
     def _due(self) -> bool:
         pending = self._pending_changes()

@@ -14,6 +14,7 @@ from app.errors import install_error_handlers
 from app.flywheel_runtime import FlywheelRuntime
 from app.limits import BodyLimitMiddleware
 from app.observability import ObservabilityMiddleware, configure_logging
+from app.outage import OutageLog
 from app.recommending import Recommending
 from app.registry import ModelRegistry
 from app.routers import feedback, models, ops, recommend, recommendations, review, samples
@@ -45,7 +46,8 @@ def build_state(settings: Settings) -> ServiceState:
         settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
     )
     encoder.encode_texts(["warm up"])  # load the weights now, not on the first request
-    registry = ModelRegistry(sessions, encoder.fingerprint(), profile)
+    outage = OutageLog(settings.database_outage_summary_seconds)
+    registry = ModelRegistry(sessions, encoder.fingerprint(), profile, outage)
     registry.sync()
     photos = PhotoStore(settings.data_dir / "photos")
     recommending = Recommending(
@@ -58,9 +60,20 @@ def build_state(settings: Settings) -> ServiceState:
         text_cache_size=settings.text_cache_size,
     )
     checker = StoreChecker(sessions, encoder, profile, photos)
-    flywheel = FlywheelRuntime(sessions, encoder, profile, photos, registry, settings, checker)
+    flywheel = FlywheelRuntime(
+        sessions, encoder, profile, photos, registry, settings, checker, outage
+    )
     return ServiceState(
-        settings, engine, sessions, profile, encoder, photos, registry, recommending, flywheel
+        settings,
+        engine,
+        sessions,
+        profile,
+        encoder,
+        photos,
+        registry,
+        recommending,
+        flywheel,
+        outage,
     )
 
 

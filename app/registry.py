@@ -16,6 +16,7 @@ from typing import Any
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.outage import OutageLog
 from flywheel.errors import ModelUnavailableError
 from flywheel.store import versions
 from flywheel.store.database import transaction
@@ -38,9 +39,14 @@ class ModelRegistry:
     """Holds the active :class:`LoadedModel` of this process."""
 
     def __init__(
-        self, sessions: sessionmaker[Session], encoder_fingerprint: str, profile: SensorProfile
+        self,
+        sessions: sessionmaker[Session],
+        encoder_fingerprint: str,
+        profile: SensorProfile,
+        outage: OutageLog,
     ) -> None:
         self._sessions = sessions
+        self._outage = outage
         self._encoder_fingerprint = encoder_fingerprint
         self._profile = profile
         self._current: LoadedModel | None = None
@@ -134,4 +140,6 @@ class ModelRegistry:
             try:
                 self.sync()
             except SQLAlchemyError as exc:
-                logger.warning("cannot check the active model version: %s", exc.__class__.__name__)
+                self._outage.failed("model follower", exc)
+            else:
+                self._outage.recovered()

@@ -276,7 +276,10 @@ class RetrainCreate(Strict):
 class RetrainJobPublic(BaseModel):
     id: str
     kind: str
-    status: str = Field(description="running, promoted, rejected, skipped or failed.")
+    status: str = Field(
+        description="running, promoted, rejected, skipped, failed or abandoned (its process "
+        "died; the report's ``abandoned`` says when and why)."
+    )
     started_at: datetime
     finished_at: datetime | None
     started_by: str

@@ -6,7 +6,7 @@ from datetime import timedelta
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from flywheel.retraining import RetrainPolicy
@@ -87,12 +87,38 @@ class Settings(BaseSettings):
     retrain_every_minutes: float = Field(0, ge=0)
     """Also retrain on this period when anything changed (0: never on time)."""
 
+    retrain_heartbeat_seconds: float = Field(10.0, gt=0, le=600)
+    """How often a running retrain renews its lease (one small UPDATE; 10 s costs nothing next
+    to a retrain and lets the takeover time stay short)."""
+
+    retrain_takeover_seconds: float = Field(60.0, gt=0, le=3600)
+    """How long after a retrain's last heartbeat the next retrain takes its lease over and
+    marks its job ``abandoned``. At least twice the heartbeat; 60 s is six missed beats, so a
+    slow commit or a database restart does not take over a live retrain, while a killed one
+    blocks retraining for a minute."""
+
+    database_outage_summary_seconds: float = Field(60.0, gt=0)
+    """While the database is unreachable, how often each worker logs a count of what failed;
+    the outage's start (with its cause) and its end are logged once each."""
+
+    @model_validator(mode="after")
+    def _takeover_outlasts_heartbeats(self) -> Settings:
+        if self.retrain_takeover_seconds < 2 * self.retrain_heartbeat_seconds:
+            raise ValueError(
+                "retrain_takeover_seconds must be at least twice retrain_heartbeat_seconds, "
+                "or one late heartbeat lets a second retrain take over a running one"
+            )
+        return self
+
     def review_lease(self) -> timedelta:
         return timedelta(minutes=self.review_lease_minutes)
 
     def retrain_policy(self) -> RetrainPolicy:
         return RetrainPolicy(
-            tolerance_points=self.retrain_tolerance_points, noise_z=self.retrain_noise_z
+            tolerance_points=self.retrain_tolerance_points,
+            noise_z=self.retrain_noise_z,
+            heartbeat=timedelta(seconds=self.retrain_heartbeat_seconds),
+            takeover=timedelta(seconds=self.retrain_takeover_seconds),
         )
 
     def resolved_database_url(self) -> str:

@@ -8,6 +8,7 @@ from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.flywheel_runtime import FlywheelRuntime
+from app.outage import OutageLog
 from app.recommending import Recommending
 from app.registry import ModelRegistry
 from app.settings import Settings
@@ -27,3 +28,4 @@ class ServiceState:
     registry: ModelRegistry
     recommending: Recommending
     flywheel: FlywheelRuntime
+    outage: OutageLog

@@ -8,7 +8,8 @@ fresh fit on every canonical training sample. Either way the candidate is scored
 held-out samples beside its parent, and becomes active only if its average Exact is not lower
 by more than ``tolerance_points`` plus the noise of the comparison (:func:`allowed_drop`);
 otherwise it stays inactive with its report. One retrain runs at a time across every replica
-(a database lease).
+(a database lease kept alive by a heartbeat); a retrain whose process died stops renewing it, the
+next retrain takes the lease over and marks the dead one's job ``abandoned``.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from flywheel.errors import ConflictError, ModelUnavailableError
 from flywheel.store import leases, versions
 from flywheel.store.database import transaction
 from flywheel.store.embeddings import image_embeddings, text_embeddings
-from flywheel.store.models import Contribution, RetrainJob, Sample, utc_now
+from flywheel.store.models import Contribution, RetrainJob, Sample, new_id, utc_now
 from flywheel.store.photos import PhotoStore
 from scanhd import artifact
 from scanhd.encoders.base import Encoder, FloatArray
@@ -55,8 +56,10 @@ class RetrainPolicy:
     """Standard errors of the paired held-out differences that a drop may exceed the tolerance
     by: a held-out set of a few keys cannot tell a drop of two answers from noise, and a
     correction should not wait on it (1.645: one-sided 95%; 0: the tolerance alone)."""
-    lease: timedelta = timedelta(minutes=30)
-    """How long a crashed retrain keeps others from starting."""
+    heartbeat: timedelta = timedelta(seconds=10)
+    """How often a running retrain renews its lease."""
+    takeover: timedelta = timedelta(seconds=60)
+    """How long after its last heartbeat a retrain's lease may be taken over by another."""
 
 
 @dataclass(frozen=True)
@@ -81,6 +84,7 @@ class Started:
     job_id: str
     kind: Kind
     holder: str
+    heartbeat: leases.Heartbeat
 
 
 class Retrainer:
@@ -114,25 +118,38 @@ class Retrainer:
     def begin(self, kind: Kind, actor: str) -> Started:
         """Take the retrain lease and record a running job (quick; :meth:`execute` does the work).
 
-        Raises :class:`ConflictError` if another retrain is running on any replica.
+        Raises :class:`ConflictError` if another retrain is running on any replica. A job
+        still ``running`` when the lease is taken is marked ``abandoned``: only the lease's
+        holder runs a retrain, so its process died (or lost the lease) before recording an
+        outcome.
         """
         holder = f"{actor}:{uuid.uuid4().hex[:8]}"
-        if not leases.acquire(self._sessions, RETRAIN_LEASE, holder, self._policy.lease):
+        if not leases.acquire(self._sessions, RETRAIN_LEASE, holder, self._policy.takeover):
             raise ConflictError(f"a retrain is already running ({self.running()})")
         try:
             with transaction(self._sessions) as session:
-                job = RetrainJob(kind=kind, started_by=actor, status="running", report={})
+                job = RetrainJob(
+                    id=new_id(), kind=kind, started_by=actor, status="running", report={}
+                )
+                _abandon_running(session, job.id)
                 session.add(job)
         except BaseException:
             leases.release(self._sessions, RETRAIN_LEASE, holder)
             raise
-        return Started(job.id, kind, holder)
+        heartbeat = leases.Heartbeat(
+            self._sessions,
+            RETRAIN_LEASE,
+            holder,
+            self._policy.takeover,
+            self._policy.heartbeat,
+        )
+        return Started(job.id, kind, holder, heartbeat.start())
 
     def execute(self, started: Started) -> RetrainJob:
         """Run a begun retrain to the end, record its outcome and release the lease."""
         try:
             try:
-                report, candidate, promoted, model = self._retrain(started.kind)
+                report, candidate, promoted, model = self._retrain(started)
                 status = (
                     "promoted" if promoted else ("skipped" if candidate is None else "rejected")
                 )
@@ -141,22 +158,25 @@ class Retrainer:
                 report, candidate, promoted, status = {"error": str(exc)}, None, False, "failed"
                 model = None
             with transaction(self._sessions) as session:
-                job = session.get(RetrainJob, started.job_id)
+                job = session.get(RetrainJob, started.job_id, with_for_update=True)
                 assert job is not None
-                job.status, job.report, job.promoted = status, report, promoted
-                job.kind = str(report.get("kind", job.kind))  # an incremental may run as full
-                job.parent_version = report.get("parent")
-                job.candidate_version, job.finished_at = candidate, utc_now()
+                if job.status == "running":  # not abandoned by a retrain that took over
+                    job.status, job.report, job.promoted = status, report, promoted
+                    job.kind = str(report.get("kind", job.kind))  # an incremental may run full
+                    job.parent_version = report.get("parent")
+                    job.candidate_version, job.finished_at = candidate, utc_now()
         finally:
+            started.heartbeat.stop()
             leases.release(self._sessions, RETRAIN_LEASE, started.holder)
         if promoted and candidate is not None and model is not None and self._on_promote:
             self._on_promote(candidate, *model)
         return job
 
     def _retrain(
-        self, kind: Kind
+        self, started: Started
     ) -> tuple[dict[str, Any], str | None, bool, tuple[ScanHDRecommender, dict[str, Any]] | None]:
         """-> (report, candidate version, promoted, the candidate and its manifest)."""
+        kind = started.kind
         with self._sessions() as session:
             parent_version = versions.active_version(session)
             if parent_version is None:
@@ -211,6 +231,9 @@ class Retrainer:
         )
         version = str(manifest["version"])
         with transaction(self._sessions) as session:
+            if not leases.holds(session, RETRAIN_LEASE, started.holder):
+                # Another retrain took the lease over while this one could not renew it.
+                raise ConflictError("the retrain lease was taken over; the candidate is dropped")
             note = f"{kind} retrain of {parent_version}: " + (
                 f"held-out average Exact {_percent(before):.1f} -> {_percent(after):.1f}"
             )
@@ -357,6 +380,21 @@ def allowed_drop(
     variance = sum(d * d for d in deviations.values()) / len(differences) ** 2
     standard_error = float(np.sqrt(variance * clusters / (clusters - 1)))
     return policy.tolerance_points + policy.noise_z * standard_error
+
+
+def _abandon_running(session: Session, by_job: str) -> None:
+    """Mark every ``running`` job abandoned, saying when and why (``by_job`` took the lease)."""
+    now = utc_now()
+    reason = (
+        "its retrain stopped before recording an outcome (its lease heartbeat stopped); "
+        f"found when retrain {by_job} took the lease"
+    )
+    for job in session.scalars(
+        select(RetrainJob).where(RetrainJob.status == "running").with_for_update()
+    ):
+        logger.warning("retrain job %s abandoned: %s", job.id, reason)
+        job.status, job.finished_at = "abandoned", now
+        job.report = {**job.report, "abandoned": {"at": now.isoformat(), "reason": reason}}
 
 
 def _percent(right: Shares) -> float:

@@ -129,7 +129,10 @@ def test_a_follower_worker_picks_up_an_activation_within_5_s(
     register(backend, second_model)
     engine = make_engine(backend)
     follower = ModelRegistry(
-        session_factory(engine), service.state.encoder.fingerprint(), service.state.profile
+        session_factory(engine),
+        service.state.encoder.fingerprint(),
+        service.state.profile,
+        service.state.outage,
     )
     try:
         follower.sync()
