@@ -25,6 +25,7 @@ from flywheel.errors import (
     ModelUnavailableError,
     NotFoundError,
     PermissionDeniedError,
+    StorageFullError,
 )
 from scanhd.errors import (
     ArtifactError,
@@ -41,8 +42,16 @@ class RequestTooLargeError(ScanHDError):
     """The request body is larger than the configured limit."""
 
 
+class RequestTimeoutError(ScanHDError):
+    """The client stopped sending the request body before it was complete."""
+
+
 class UnsupportedMediaTypeError(ScanHDError):
     """A request body of a content type the route does not take."""
+
+
+class OverloadedError(ScanHDError):
+    """The worker already answers as many requests as it takes at once."""
 
 
 class InvalidRequestError(ScanHDError):
@@ -65,6 +74,7 @@ DOMAIN_ERRORS: tuple[tuple[type[Exception], int, str], ...] = (
     (NotFoundError, 404, "not_found"),
     (ConflictError, 409, "conflict"),
     (ArtifactError, 409, "model_rejected"),
+    (RequestTimeoutError, 408, "request_timeout"),
     (RequestTooLargeError, 413, "request_too_large"),
     (UnsupportedMediaTypeError, 415, "unsupported_media_type"),
     (InstructionError, 422, "invalid_instruction"),
@@ -73,6 +83,8 @@ DOMAIN_ERRORS: tuple[tuple[type[Exception], int, str], ...] = (
     (InvalidInputError, 422, "invalid_request"),
     (DatabaseNotReadyError, 503, "database_unavailable"),
     (ModelUnavailableError, 503, "model_unavailable"),
+    (OverloadedError, 503, "overloaded"),
+    (StorageFullError, 507, "insufficient_storage"),
 )
 
 
@@ -104,6 +116,8 @@ async def _domain_error(request: Request, exc: Exception) -> JSONResponse:
     status, code = status_of(exc)
     field = getattr(exc, "field", None)
     headers = {"WWW-Authenticate": "APIKey"} if status == 401 else None
+    if status == 408:
+        headers = {"Connection": "close"}  # the rest of the stalled body is never read
     if status >= 500:
         logger.warning("request failed: %s", exc)
     return JSONResponse(error_body(code, str(exc), field), status_code=status, headers=headers)
@@ -124,6 +138,10 @@ async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
 
 async def _http_error(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, HTTPException)
+    if isinstance(exc.__cause__, ScanHDError):
+        # FastAPI turns whatever fails while it reads a body into a 400; the domain error
+        # under it (a body over the limit or one that stalled) says what was wrong.
+        return await _domain_error(request, exc.__cause__)
     code = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "http_error")
     return JSONResponse(
         error_body(code, str(exc.detail)), status_code=exc.status_code, headers=exc.headers

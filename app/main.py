@@ -110,6 +110,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (recommend, feedback, recommendations, models, review, samples, ops):
         app.include_router(module.router)
     app.include_router(review_page_router)
-    app.add_middleware(BodyLimitMiddleware, max_image_bytes=settings.max_image_bytes)
+    app.add_middleware(
+        BodyLimitMiddleware,
+        max_image_bytes=settings.max_image_bytes,
+        body_timeout_s=settings.body_timeout_s,
+    )
     app.add_middleware(ObservabilityMiddleware)
     return app

@@ -27,6 +27,7 @@ from prometheus_client import (
 from prometheus_client.core import GaugeMetricFamily
 from prometheus_client.multiprocess import MultiProcessCollector
 from prometheus_client.registry import Collector
+from starlette.requests import ClientDisconnect
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 request_id_var: ContextVar[str | None] = ContextVar("request_id", default=None)
@@ -44,7 +45,14 @@ LATENCY = Histogram(
 RECOMMENDATIONS = Counter(
     "scanhd_recommendations_total", "Recommendations answered", ["model_version"]
 )
+LIVE_ANSWERS_NOT_QUEUED = Counter(
+    "scanhd_live_answers_not_queued_total",
+    "Flagged live answers kept out of the review queue, by reason (budget, duplicate)",
+    ["reason"],
+)
 METRICS_CONTENT_TYPE = CONTENT_TYPE_LATEST
+CLIENT_GONE_STATUS = 499
+"""Status counted and logged for a client that went away before its answer (nginx's code)."""
 
 
 class JsonFormatter(logging.Formatter):
@@ -74,7 +82,11 @@ def configure_logging(level: str) -> None:
 
 
 class ObservabilityMiddleware:
-    """Give each request an id (``X-Request-ID``), time it, count it and log one line."""
+    """Give each request an id (``X-Request-ID``), time it, count it and log one line.
+
+    A client that disconnects before its body is complete (or before its answer) is nothing
+    the service did wrong: it is counted and logged as 499 at INFO, not as a 500 traceback.
+    """
 
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
@@ -88,6 +100,17 @@ class ObservabilityMiddleware:
         token = request_id_var.set(request_id)
         started = time.perf_counter()
         status = 500
+        body_complete = False
+        client_gone = False
+
+        async def receive_watching() -> Message:
+            nonlocal body_complete, client_gone
+            message = await receive()
+            if message["type"] == "http.request":
+                body_complete = not message.get("more_body", False)
+            elif message["type"] == "http.disconnect" and not body_complete:
+                client_gone = True
+            return message
 
         async def send_with_id(message: Message) -> None:
             nonlocal status
@@ -98,16 +121,20 @@ class ObservabilityMiddleware:
             await send(message)
 
         try:
-            await self.app(scope, receive, send_with_id)
+            await self.app(scope, receive_watching, send_with_id)
+        except ClientDisconnect:
+            client_gone = True  # nobody is left to answer; the line below says so
         finally:
             elapsed = time.perf_counter() - started
+            if client_gone:
+                status = CLIENT_GONE_STATUS
             route = getattr(scope.get("route"), "path", None) or "unmatched"
             method = scope["method"]
             REQUESTS.labels(route, method, str(status)).inc()
             LATENCY.labels(route, method).observe(elapsed)
             state = scope.get("state") or {}
             access_logger.info(
-                "request",
+                "client disconnected" if client_gone else "request",
                 extra={
                     "fields": {
                         "method": method,

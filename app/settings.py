@@ -58,6 +58,12 @@ class Settings(BaseSettings):
     max_image_pixels: int = Field(40_000_000, ge=1)
     """Largest accepted photo in pixels (guards against decompression bombs)."""
 
+    body_timeout_s: float = Field(10.0, gt=0, le=300)
+    """Longest wait for the next piece of a request body before the request is answered 408.
+    It bounds a pause, not the whole upload, so a slow link still gets a 10 MB photo through;
+    on a plant network a live client pauses only while TCP resends a lost segment (well under
+    10 s for the first several tries), while a stalled one no longer holds its connection."""
+
     model_poll_seconds: float = Field(0.5, gt=0, le=5)
     """How often each worker checks which model version is active."""
 

@@ -40,3 +40,7 @@ class DatabaseNotReadyError(FlywheelError):
 
 class ModelUnavailableError(FlywheelError):
     """No model version is active, or a version cannot be loaded."""
+
+
+class StorageFullError(FlywheelError):
+    """The photo disk has no room (out of space or over quota); nothing of the photo was kept."""

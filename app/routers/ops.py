@@ -29,7 +29,7 @@ def healthz() -> Health:
 @router.get(
     "/readyz",
     response_model=Readiness,
-    summary="A model is loaded and the database answers",
+    summary="A model is loaded, the database answers and a photo can be stored",
     responses=errors(503),
 )
 def readyz(state: StateDep) -> Readiness | JSONResponse:
@@ -42,6 +42,9 @@ def readyz(state: StateDep) -> Readiness | JSONResponse:
         return _unready(
             "database_unavailable", f"the database does not answer ({type(exc).__name__})"
         )
+    storage_problem = state.photos.storage_problem(reserve_bytes=state.settings.max_image_bytes)
+    if storage_problem is not None:
+        return _unready("insufficient_storage", storage_problem)
     return Readiness(status="ready", model_version=state.registry.current.version)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import os
 import tempfile
@@ -11,11 +12,12 @@ from PIL import Image
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
-from flywheel.errors import NotFoundError
+from flywheel.errors import NotFoundError, StorageFullError
 from flywheel.store.models import Photo, utc_now
 
 MEDIA_TYPES = {"JPEG": "image/jpeg", "PNG": "image/png", "BMP": "image/bmp", "TIFF": "image/tiff"}
 EXTENSIONS = {"image/jpeg": "jpg", "image/png": "png", "image/bmp": "bmp", "image/tiff": "tiff"}
+NO_ROOM = (errno.ENOSPC, errno.EDQUOT)
 
 
 class PhotoStore:
@@ -23,6 +25,8 @@ class PhotoStore:
 
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
+        self._unfitting_bytes: int | None = None
+        """Size of the last photo that found no room, until one of that size fits again."""
 
     def path_of(self, sha256: str, media_type: str) -> Path:
         return self.root / sha256[:2] / f"{sha256}.{EXTENSIONS[media_type]}"
@@ -33,7 +37,7 @@ class PhotoStore:
         media_type = MEDIA_TYPES[format_name]
         path = self.path_of(sha256, media_type)
         if not path.exists():
-            _write_atomically(path, data)
+            self._write(path, data)
         if session.get(Photo, sha256) is None:
             width, height = image.size
             row = {
@@ -56,12 +60,65 @@ class PhotoStore:
             )
         return sha256
 
+    def _write(self, path: Path, data: bytes) -> None:
+        try:
+            _write_atomically(path, data)
+        except OSError as exc:
+            if exc.errno not in NO_ROOM:
+                raise
+            self._unfitting_bytes = len(data)
+            raise StorageFullError(
+                f"no room for the photo on the photo disk ({os.strerror(exc.errno)}); "
+                "nothing was stored, retry once space is freed"
+            ) from exc
+        self._unfitting_bytes = None
+
+    def storage_problem(self, reserve_bytes: int) -> str | None:
+        """Why a photo may not be stored now, or None when one would fit.
+
+        Free space under ``reserve_bytes`` (room for the largest accepted photo) is read from
+        the file system, so every worker sees it, and it clears itself once space is back. A
+        quota or a lack of inodes does not show there: a photo that found no room is therefore
+        remembered, and a file of its size is tried again here until it fits.
+        """
+        free = _free_bytes(self.root)
+        if free < reserve_bytes:
+            return (
+                f"the photo disk has {free} bytes free, less than the largest accepted photo "
+                f"({reserve_bytes} bytes)"
+            )
+        unfitting = self._unfitting_bytes
+        if unfitting is not None:
+            failure = _no_room_for(self.root, unfitting)
+            if failure is not None:
+                return f"a photo of {unfitting} bytes does not fit on the photo disk ({failure})"
+            self._unfitting_bytes = None
+        return None
+
     def read(self, session: Session, sha256: str) -> tuple[bytes, str]:
         """A stored photo's bytes and media type."""
         photo = session.get(Photo, sha256)
         if photo is None:
             raise NotFoundError("photo", sha256)
         return self.path_of(sha256, photo.media_type).read_bytes(), photo.media_type
+
+
+def _free_bytes(root: Path) -> int:
+    """Bytes an unprivileged writer may still use on the file system holding ``root``."""
+    existing = next(path for path in (root, *root.parents) if path.exists())
+    status = os.statvfs(existing)
+    return status.f_bavail * status.f_frsize
+
+
+def _no_room_for(root: Path, size: int) -> str | None:
+    """Why a file of ``size`` bytes cannot be written under ``root`` (None: it can)."""
+    probe = root / ".room-probe"
+    try:
+        _write_atomically(probe, bytes(size))
+        probe.unlink(missing_ok=True)
+    except OSError as exc:
+        return exc.strerror or type(exc).__name__
+    return None
 
 
 def _write_atomically(path: Path, data: bytes) -> None:
