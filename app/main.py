@@ -13,6 +13,7 @@ from threadpoolctl import threadpool_limits
 from app.errors import install_error_handlers
 from app.flywheel_runtime import FlywheelRuntime
 from app.limits import BodyLimitMiddleware
+from app.load_shedding import LoadSheddingMiddleware
 from app.observability import ObservabilityMiddleware, configure_logging
 from app.outage import OutageLog
 from app.recommending import Recommending
@@ -115,5 +116,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         max_image_bytes=settings.max_image_bytes,
         body_timeout_s=settings.body_timeout_s,
     )
+    # Inside the request ids, metrics and log lines (a shed request is counted as a 503), outside
+    # everything that reads the body.
+    app.add_middleware(LoadSheddingMiddleware, max_inflight=settings.max_inflight)
     app.add_middleware(ObservabilityMiddleware)
     return app

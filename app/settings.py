@@ -64,6 +64,13 @@ class Settings(BaseSettings):
     on a plant network a live client pauses only while TCP resends a lost segment (well under
     10 s for the first several tries), while a stalled one no longer holds its connection."""
 
+    max_inflight: int = Field(8, ge=1, le=10_000)
+    """Requests one worker answers at once; beyond them it answers 503 with ``Retry-After`` at
+    once instead of queueing (health checks and metrics are never refused). A worker has one
+    core's worth of work, so requests admitted beyond a few only wait behind each other: with 8,
+    the accepted requests of a 2-worker service under 32 concurrent clients stay within 250 ms
+    (``make bench``)."""
+
     model_poll_seconds: float = Field(0.5, gt=0, le=5)
     """How often each worker checks which model version is active."""
 
