@@ -1,11 +1,17 @@
-"""FastAPI dependencies: the worker state, database sessions and the caller's role."""
+"""FastAPI dependencies: the worker state, database sessions and the caller's role.
+
+FastAPI runs a plain ``def`` dependency in its thread pool, one hop per dependency; under load
+each hop waited for the interpreter lock behind the requests' own work, so the cheap ones here
+are ``async`` and the key check makes a single hop with its own short session.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Awaitable, Callable, Iterator
 from typing import Annotated
 
 from fastapi import Depends, Request, Security
+from fastapi.concurrency import run_in_threadpool
 from fastapi.security import APIKeyHeader
 from sqlalchemy.orm import Session
 
@@ -22,7 +28,12 @@ def get_state(request: Request) -> ServiceState:
     return state
 
 
-StateDep = Annotated[ServiceState, Depends(get_state)]
+async def request_state(request: Request) -> ServiceState:
+    """:func:`get_state` as a dependency, on the event loop."""
+    return get_state(request)
+
+
+StateDep = Annotated[ServiceState, Depends(request_state)]
 
 
 def get_session(state: StateDep) -> Iterator[Session]:
@@ -33,24 +44,27 @@ def get_session(state: StateDep) -> Iterator[Session]:
 SessionDep = Annotated[Session, Depends(get_session)]
 
 
-def get_caller(
+async def get_caller(
     request: Request,
-    session: SessionDep,
+    state: StateDep,
     api_key: Annotated[str | None, Security(api_key_header)],
 ) -> Caller:
-    caller = authenticate(session, api_key)
-    # End the read so its connection goes back to the pool while the request works: a
-    # recommend opens its own session to store, and holding two connections per request ran
-    # the pool dry at concurrency 32 (requests waited out the 30 s pool timeout, then 500).
-    session.rollback()
+    caller = await run_in_threadpool(_authenticate, state, api_key)
     request.state.caller = caller.name
     return caller
 
 
-def role(*roles: str) -> Callable[[Caller], Caller]:
+def _authenticate(state: ServiceState, api_key: str | None) -> Caller:
+    # A session of its own, closed before the route runs: a recommend opens another to store,
+    # and holding two connections per request ran the pool dry at concurrency 32.
+    with state.sessions() as session:
+        return authenticate(session, api_key)
+
+
+def role(*roles: str) -> Callable[[Caller], Awaitable[Caller]]:
     """A dependency that admits callers with one of ``roles`` (admins always)."""
 
-    def check(caller: Annotated[Caller, Depends(get_caller)]) -> Caller:
+    async def check(caller: Annotated[Caller, Depends(get_caller)]) -> Caller:
         return require_role(caller, *roles)
 
     return check
