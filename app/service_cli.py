@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -47,6 +48,12 @@ def add_service_commands(commands: Any) -> None:
     create = key_commands.add_parser("create", help="create a key and print it once")
     create.add_argument("--role", required=True, choices=keys.ROLES)
     create.add_argument("--name", required=True, help="who or what uses the key")
+    create.add_argument(
+        "--all-cells",
+        action="store_true",
+        help="a cell key that reads, and reports on, every cell's recommendations (by default a "
+        "cell key sees only its own)",
+    )
     create.set_defaults(handler=_keys_create)
     revoke = key_commands.add_parser("revoke", help="revoke a key")
     revoke.add_argument("key", help="the key's prefix (see `keys list`) or its name")
@@ -73,34 +80,13 @@ def _serve(arguments: argparse.Namespace) -> None:
         shutil.rmtree(metrics_dir, ignore_errors=True)
         metrics_dir.mkdir(parents=True)
         os.environ["PROMETHEUS_MULTIPROC_DIR"] = str(metrics_dir.resolve())
-    import uvicorn
-
-    uvicorn.run(
-        "app.main:create_app",
-        factory=True,
-        host=settings.host,
-        port=settings.port,
-        workers=settings.workers,
-        access_log=False,
-        log_config=UVICORN_LOG_CONFIG,
-        timeout_worker_healthcheck=WORKER_HEALTHCHECK_S,
-    )
-
-
-WORKER_HEALTHCHECK_S = 60
-"""How long the supervisor waits for a worker to answer its ping. A spawned worker re-imports
-the ``scanhd`` command line (torch, the evaluation, the encoders) before it can answer, which
-takes over uvicorn's default 5 s on a busy 2-core machine: the supervisor then killed and
-respawned every worker in a loop."""
-
-
-UVICORN_LOG_CONFIG: dict[str, Any] = {
-    "version": 1,
-    "disable_existing_loggers": False,
-    "formatters": {"json": {"()": "app.observability.JsonFormatter"}},
-    "handlers": {"stderr": {"class": "logging.StreamHandler", "formatter": "json"}},
-    "loggers": {"uvicorn": {"handlers": ["stderr"], "level": "INFO", "propagate": False}},
-}
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # The server starts in a fresh interpreter that imports only what serving needs (see
+    # app.server); the command line's modules and the first start's training stay behind.
+    server = [sys.executable, "-m", "app.server", "--host", settings.host]
+    server += ["--port", str(settings.port), "--workers", str(settings.workers)]
+    os.execv(sys.executable, server)
 
 
 def _db_upgrade(arguments: argparse.Namespace) -> None:
@@ -112,8 +98,13 @@ def _db_upgrade(arguments: argparse.Namespace) -> None:
 
 def _keys_create(arguments: argparse.Namespace) -> None:
     with _session() as session:
-        row, plain = keys.create_key(session, arguments.role, arguments.name)
-        print(f"{plain}\n(role {row.role}, name {row.name}, prefix {row.prefix}; shown once)")
+        row, plain = keys.create_key(
+            session, arguments.role, arguments.name, sees_all_cells=arguments.all_cells
+        )
+        scope = ", every cell's recommendations" if row.sees_all_cells else ""
+        print(
+            f"{plain}\n(role {row.role}{scope}, name {row.name}, prefix {row.prefix}; shown once)"
+        )
 
 
 def _keys_revoke(arguments: argparse.Namespace) -> None:
@@ -126,7 +117,8 @@ def _keys_list(arguments: argparse.Namespace) -> None:
     with _session() as session:
         for row in session.query(ApiKey).order_by(ApiKey.id):
             state = f"revoked {row.revoked_at:%Y-%m-%d}" if row.revoked_at else "active"
-            print(f"{row.prefix}  {row.role:<8}  {state:<18}  {row.name}")
+            grant = "  (all cells)" if row.sees_all_cells else ""
+            print(f"{row.prefix}  {row.role:<8}  {state:<18}  {row.name}{grant}")
 
 
 def command_settings() -> Settings:
