@@ -53,7 +53,8 @@ DEFAULT_READOUTS: Readouts = "by_driver"
 Exact by 0.6 to 5 over whole-hypervector memories (the README's evaluation section)."""
 
 DEFAULT_REVIEW_PRECISION = 0.98
-"""Calibration target: predictions whose margin clears the threshold are right this often."""
+"""Calibration target: predictions whose margin clears the threshold are right this often
+(where the margin can tell right from wrong; see :func:`margin_threshold`)."""
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,9 @@ class Recommendation:
 
     parameters: dict[str, ParameterChoice]
     review_recommended: bool
+    uncertainty: float = 0.0
+    """The largest shortfall of a margin below its parameter's review threshold, as a share of
+    that threshold: 0 when no margin is below its threshold, 1 at margin 0."""
 
     def to_json(self, model_version: str) -> dict[str, Any]:
         """The recommendation JSON shared by the CLI and the HTTP service."""
@@ -361,11 +365,13 @@ class ScanHDRecommender:
         chosen, margins = self.decide(scores)
         for row in range(scores[0].shape[0]):
             choices = {}
-            review = False
+            shortfall = 0.0
             for k, spec in enumerate(self.profile.parameters):
                 values = scores[k][row]
                 margin = float(margins[row, k])
-                review = review or margin < float(self.review_thresholds_[k])
+                threshold = float(self.review_thresholds_[k])
+                if margin < threshold:  # so threshold > 0: a chosen level never trails
+                    shortfall = max(shortfall, min(1.0, (threshold - margin) / threshold))
                 choices[spec.name] = ParameterChoice(
                     value=spec.levels[int(chosen[row, k])],
                     scores={
@@ -373,7 +379,7 @@ class ScanHDRecommender:
                     },
                     margin=round(margin, 6),
                 )
-            results.append(Recommendation(choices, review))
+            results.append(Recommendation(choices, shortfall > 0, shortfall))
         return results
 
     def recommend(
@@ -505,13 +511,26 @@ class ScanHDRecommender:
 
 
 def margin_threshold(margins: FloatArray, correct: NDArray[np.bool_], precision: float) -> float:
-    """Smallest margin ``t`` such that predictions with margin ``>= t`` are right ``>= precision``.
+    """Smallest margin ``t`` such that predictions with margin ``>= t`` are right ``>= precision``,
+    but never one that flags (margin ``< t``) a larger share than the share that is wrong.
 
-    Returns 0 when every prediction is right often enough, and a margin above all observed ones
-    when no threshold reaches the precision (then every answer is flagged).
+    Returns 0 when every prediction is right often enough. Without the cap, a parameter whose
+    margin does not tell right from wrong needs a threshold above nearly every margin to reach
+    the precision. The default model's exposure time is 82% right on its validation keys, its
+    upper half by margin no more often than its lower; its uncapped threshold flagged 80% of the
+    held-out keys' answers, and all five together 90% (94% on validation, 20% of them wrong).
+    Capped, 33% of the held-out answers are flagged, and the unflagged ones are 99.4% right.
+    When every prediction is wrong, every answer is flagged.
     """
     if margins.size == 0:
         return 0.0
+    wrong = int(np.count_nonzero(~correct))
+    ascending = np.sort(margins)
+    cap = float(ascending[wrong]) if wrong < len(ascending) else float(ascending[-1]) + 1e-6
+    return min(cap, _precise_threshold(margins, correct, precision))
+
+
+def _precise_threshold(margins: FloatArray, correct: NDArray[np.bool_], precision: float) -> float:
     order = np.argsort(margins)[::-1]
     sorted_margins, sorted_correct = margins[order], correct[order].astype(np.float64)
     running = np.cumsum(sorted_correct) / np.arange(1, len(order) + 1)

@@ -1,3 +1,4 @@
+import copy
 from dataclasses import replace
 
 import numpy as np
@@ -204,12 +205,36 @@ def test_calibrated_review_flags_uncertain_answers(profile: SensorProfile) -> No
     assert wrong[flagged_array].mean() > max(4 * wrong[~flagged_array].mean(), 0.1)
 
 
+def test_uncertainty_is_the_largest_shortfall_below_a_threshold(
+    fitted: ScanHDRecommender, train_set: Embeddings
+) -> None:
+    doubtful = copy.deepcopy(fitted)
+    [answer] = doubtful.recommend(train_set.images[:1], train_set.texts[:1])
+    margins = np.array([choice.margin for choice in answer.parameters.values()])
+    doubtful.review_thresholds_ = (np.array([0, 2, 4, 0, 0]) * margins).astype(np.float32)
+    [doubted] = doubtful.recommend(train_set.images[:1], train_set.texts[:1])
+    assert doubted.review_recommended
+    assert doubted.uncertainty == pytest.approx(0.75, abs=1e-4)  # (4m - m) / 4m
+    assert not answer.review_recommended and answer.uncertainty == 0.0
+
+
 def test_margin_threshold_picks_the_smallest_precise_margin() -> None:
     margins = np.array([0.9, 0.8, 0.7, 0.6, 0.5, 0.4], dtype=np.float32)
     correct = np.array([True, True, True, False, True, False])
-    assert margin_threshold(margins, correct, 1.0) == pytest.approx(0.7)
+    assert margin_threshold(margins, correct, 0.75) == pytest.approx(0.5)
     assert margin_threshold(margins, np.ones(6, dtype=bool), 0.99) == 0.0
     assert margin_threshold(margins, np.zeros(6, dtype=bool), 0.5) > 0.9
+
+
+def test_margin_threshold_flags_no_larger_share_than_is_wrong() -> None:
+    margins = np.array([0.9, 0.8, 0.7, 0.6, 0.5, 0.4], dtype=np.float32)
+    # 1.0 precision needs 0.7 here (three flagged, two wrong): capped at the two lowest margins.
+    correct = np.array([True, True, True, False, True, False])
+    assert margin_threshold(margins, correct, 1.0) == pytest.approx(0.6)
+    # A margin that says nothing (the one error is the most confident answer) would flag all.
+    confidently_wrong = np.array([False, True, True, True, True, True])
+    threshold = margin_threshold(margins, confidently_wrong, 0.98)
+    assert np.mean(margins < threshold) == pytest.approx(1 / 6)
 
 
 def test_partial_fit_from_scratch_then_more(
