@@ -6,22 +6,26 @@ import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 from fastapi.concurrency import run_in_threadpool
+from starlette.types import ASGIApp
 from threadpoolctl import threadpool_limits
 
 from app.errors import install_error_handlers
 from app.flywheel_runtime import FlywheelRuntime
 from app.limits import BodyLimitMiddleware
+from app.live_reviews import LiveReviewTriage
 from app.load_shedding import LoadSheddingMiddleware
 from app.observability import ObservabilityMiddleware, configure_logging
 from app.outage import OutageLog
 from app.recommending import Recommending
 from app.registry import ModelRegistry
-from app.routers import feedback, models, ops, recommend, recommendations, review, samples
+from app.routers import docs, feedback, models, ops, recommend, recommendations, review, samples
 from app.routers.review_page import router as review_page_router
+from app.security_headers import SecurityHeadersMiddleware
 from app.settings import Settings, get_settings
 from app.state import ServiceState
+from app.storable import storable_request
 from flywheel.review.store_checks import StoreChecker
 from flywheel.store.database import ensure_at_head, make_engine, session_factory
 from flywheel.store.photos import PhotoStore
@@ -75,7 +79,21 @@ def build_state(settings: Settings) -> ServiceState:
         recommending,
         flywheel,
         outage,
+        LiveReviewTriage(
+            sessions,
+            settings.review_live_per_hour,
+            settings.review_live_poll_seconds,
+            outage,
+        ),
     )
+
+
+class ScanHDApp(FastAPI):
+    """FastAPI with the security headers outside Starlette's own error middleware, so that
+    even the answer to an unexpected error carries them."""
+
+    def build_middleware_stack(self) -> ASGIApp:
+        return SecurityHeadersMiddleware(super().build_middleware_stack())
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -92,23 +110,28 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.scanhd = state
         state.registry.follow(settings.model_poll_seconds)
         state.flywheel.start()
+        state.live_reviews.start()
         logger.info("serving", extra={"fields": {"model_loaded": state.registry.loaded}})
         try:
             yield
         finally:
+            state.live_reviews.stop()
             state.flywheel.stop()
             state.registry.stop()
             state.engine.dispose()
             blas.restore_original_limits()
 
-    app = FastAPI(
+    app = ScanHDApp(
         title="ScanHD",
         version="1",
         description=DESCRIPTION,
         lifespan=lifespan,
+        dependencies=[Depends(storable_request)],
+        docs_url=None,  # served by app.routers.docs from the installed package, not a CDN
+        redoc_url=None,
     )
     install_error_handlers(app)
-    for module in (recommend, feedback, recommendations, models, review, samples, ops):
+    for module in (recommend, feedback, recommendations, models, review, samples, ops, docs):
         app.include_router(module.router)
     app.include_router(review_page_router)
     app.add_middleware(

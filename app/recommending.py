@@ -15,13 +15,13 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.registry import LoadedModel, ModelRegistry
-from flywheel.intake import intake_recommendation
+from flywheel.review.live import PENDING
 from flywheel.store.keys import Caller
 from flywheel.store.models import RecommendationRecord
 from flywheel.store.photos import PhotoStore
 from flywheel.store.records import find_recommendation_by_idempotency, idempotency_key
 from scanhd.encoders.base import Encoder, FloatArray
-from scanhd.images import decode_image, image_format
+from scanhd.images import decode_image
 from scanhd.recommender import Recommendation
 from scanhd.validation import check_instruction
 
@@ -99,6 +99,7 @@ class Recommending:
             name="image",
             max_bytes=self._max_image_bytes,
             max_pixels=self._max_image_pixels,
+            min_size=self._encoder.decode_size,
         )
         mark = timings.measure("decode", started)
         image_embedding = self._encoder.encode_images([image])
@@ -116,19 +117,18 @@ class Recommending:
             model_version=model.version,
             parameters=output["parameters"],
             review_recommended=recommendation.review_recommended,
+            review_uncertainty=recommendation.uncertainty,
+            # Whether it becomes a review item is decided off the request (flywheel.review.live).
+            review_triage=PENDING if recommendation.review_recommended else None,
             latency_ms=0.0,
         )
         # Bad uploads failed above, so only a decoded photo is ever written; a file left by a
         # failed transaction is harmless (content-addressed, reused by the next put).
         try:
             with self._sessions() as session, session.begin():
-                record.photo_sha256 = self._photos.put(
-                    session, request.image, image, image_format(request.image)
-                )
+                record.photo_sha256 = self._photos.put(session, request.image)
                 record.latency_ms = round((time.perf_counter() - started) * 1000, 3)
                 session.add(record)
-                session.flush()
-                intake_recommendation(session, record)
         except IntegrityError:
             # The same client request id raced in from another thread or replica.
             with self._sessions() as session:

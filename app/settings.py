@@ -83,8 +83,22 @@ class Settings(BaseSettings):
     review_lease_minutes: float = Field(15.0, gt=0, le=24 * 60)
     """How long a reviewer's claim on a review item lasts before it returns to the queue."""
 
+    review_session_hours: float = Field(8.0, gt=0, le=30 * 24)
+    """How long a sign-in to the review page lasts (a working shift); the reviewer then signs in
+    again. Signing out or revoking the key ends it at once."""
+
     review_round_limit: int = Field(3, ge=1, le=20)
     """Review rounds after which a revision that still fails a check is rejected."""
+
+    review_live_per_hour: int = Field(30, ge=0)
+    """Flagged live answers of one cell that may become review items per clock hour, the least
+    certain first (0: none). A cell scanning a part a minute has about 20 flagged answers an
+    hour (a third of the default model's answers on held-out keys are flagged), so all of them
+    get in; a cell in a fault or a load test adds at most half an hour of a reviewer's work at a
+    minute an item."""
+
+    review_live_poll_seconds: float = Field(5.0, gt=0, le=300)
+    """How often each worker decides the flagged live answers of closed five-minute windows."""
 
     retrain_tolerance_points: float = Field(0.5, ge=0)
     """Drop of held-out average Exact (points) that always promotes a retrained model."""
@@ -125,6 +139,9 @@ class Settings(BaseSettings):
 
     def review_lease(self) -> timedelta:
         return timedelta(minutes=self.review_lease_minutes)
+
+    def review_session(self) -> timedelta:
+        return timedelta(hours=self.review_session_hours)
 
     def retrain_policy(self) -> RetrainPolicy:
         return RetrainPolicy(

@@ -8,6 +8,7 @@ from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.flywheel_runtime import FlywheelRuntime
+from app.live_reviews import LiveReviewTriage
 from app.outage import OutageLog
 from app.recommending import Recommending
 from app.registry import ModelRegistry
@@ -29,3 +30,4 @@ class ServiceState:
     recommending: Recommending
     flywheel: FlywheelRuntime
     outage: OutageLog
+    live_reviews: LiveReviewTriage

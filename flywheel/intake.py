@@ -3,7 +3,7 @@
 Feedback whose outcome was not ``ok`` or whose parameters differ from the recommendation always
 goes to a reviewer (the scan itself says something was off); other feedback becomes canonical
 when it passes every check. A live recommendation flagged ``review_recommended`` is queued too,
-so a reviewer can label it.
+so a reviewer can label it, when the live review budget admits it (:mod:`flywheel.review.live`).
 """
 
 from __future__ import annotations
@@ -73,6 +73,6 @@ def intake_recommendation(session: Session, record: RecommendationRecord) -> Rev
         session,
         source="live",
         reasons=[{"name": "review_recommended", "passed": False, "reason": reason}],
-        uncertainty=1.0 - min(margins.values()),
+        uncertainty=record.review_uncertainty,
         recommendation_id=record.id,
     )

@@ -16,11 +16,13 @@ from sqlalchemy import (
     DateTime,
     Float,
     ForeignKey,
+    Index,
     Integer,
     LargeBinary,
     String,
     Text,
     TypeDecorator,
+    false,
 )
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
@@ -67,6 +69,19 @@ class ApiKey(Base):
     secret_sha256: Mapped[str] = mapped_column(String(64))
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
     revoked_at: Mapped[datetime | None] = mapped_column(UTCDateTime, default=None)
+    # A cell key reads, and gives feedback on, only its own recommendations unless granted all.
+    sees_all_cells: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
+
+
+class ReviewSession(Base):
+    """A signed-in review page: the sha256 of the random token its cookie holds, never the key."""
+
+    __tablename__ = "review_sessions"
+
+    token_sha256: Mapped[str] = mapped_column(String(64), primary_key=True)
+    api_key_id: Mapped[int] = mapped_column(ForeignKey("api_keys.id"), index=True)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
+    expires_at: Mapped[datetime] = mapped_column(UTCDateTime, index=True)
 
 
 class ModelVersion(Base):
@@ -115,6 +130,7 @@ class RecommendationRecord(Base):
     """One answered ``/v1/recommend`` request."""
 
     __tablename__ = "recommendations"
+    __table_args__ = (Index("ix_recommendations_review_triage", "review_triage", "created_at"),)
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
@@ -127,6 +143,12 @@ class RecommendationRecord(Base):
     model_version: Mapped[str] = mapped_column(ForeignKey("model_versions.version"))
     parameters: Mapped[dict[str, Any]] = mapped_column(JSON)
     review_recommended: Mapped[bool] = mapped_column(Boolean)
+    # How far below its review thresholds the answer fell (0 when not flagged); see
+    # scanhd.recommender.Recommendation.uncertainty.
+    review_uncertainty: Mapped[float] = mapped_column(Float, default=0.0, server_default="0")
+    # A flagged answer waits "pending" until the live review budget (flywheel.review.live)
+    # decides: "queued", "budget" or "duplicate"; NULL when not flagged.
+    review_triage: Mapped[str | None] = mapped_column(String(20), default=None)
     latency_ms: Mapped[float] = mapped_column(Float)
 
     feedback: Mapped[list[Feedback]] = relationship(
