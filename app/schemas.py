@@ -5,8 +5,19 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, StrictStr, WithJsonSchema
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictFloat,
+    StrictInt,
+    StrictStr,
+    WithJsonSchema,
+    field_validator,
+)
+from pydantic_core import PydanticCustomError
 
+from app.storable import ERROR_TYPE, REFUSAL, storable
 from scanhd.profile import load_profile
 
 LevelValue = StrictInt | StrictFloat | StrictStr
@@ -50,10 +61,47 @@ ScannerParameters = Annotated[dict[str, LevelValue], WithJsonSchema(_parameters_
 """All five parameters of the sensor profile, each one of its levels."""
 
 
-class Strict(BaseModel):
-    """Unknown fields are refused, never ignored."""
+STORABLE_PATTERN = r"^[^\u0000]*$"
+"""Text without NUL, which the database cannot store (enforced by ``Strict``'s validator)."""
 
-    model_config = ConfigDict(extra="forbid")
+
+def _document_storable_text(schema: dict[str, Any]) -> None:
+    """Say in every text property's schema what the validator enforces: no NUL."""
+    for field in schema.get("properties", {}).values():
+        for option in field.get("anyOf", [field]):
+            if option.get("type") != "string" or "enum" in option:
+                continue
+            if "pattern" in option:  # one pattern per schema: the second goes in allOf
+                option.setdefault("allOf", []).append({"pattern": STORABLE_PATTERN})
+            else:
+                option["pattern"] = STORABLE_PATTERN
+
+
+class Strict(BaseModel):
+    """Unknown fields are refused, never ignored, and so is text the database cannot store."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra=_document_storable_text)
+
+    @field_validator("*")
+    @classmethod
+    def _refuse_unstorable_text(cls, value: Any) -> Any:
+        if not _holds_storable_text(value):
+            raise PydanticCustomError(ERROR_TYPE, REFUSAL)
+        return value
+
+
+def _holds_storable_text(value: Any) -> bool:
+    """Whether a validated field's text, or the text in its dict or list, can be stored.
+
+    Nested request models pass: their own validator has already named the inner field.
+    """
+    if isinstance(value, str):
+        return storable(value)
+    if isinstance(value, dict):
+        return all(map(_holds_storable_text, [*value, *value.values()]))
+    if isinstance(value, list):
+        return all(map(_holds_storable_text, value))
+    return True
 
 
 class ErrorDetail(BaseModel):

@@ -21,6 +21,7 @@ from app.review_session import SignInRequired, forget_key, keep_key, page_caller
 from app.review_view import PARAMETER_FIELD, item_view, verdict_from_form
 from app.reviewing import deciding, item_rows
 from app.state import ServiceState
+from app.storable import storable_form
 from flywheel.errors import AuthenticationError, PermissionDeniedError
 from flywheel.review import queue
 from flywheel.review.verdicts import CRITERIA
@@ -57,7 +58,11 @@ class PageRoute(APIRoute):
 
 
 router = APIRouter(
-    prefix="/review", tags=["review page"], include_in_schema=False, route_class=PageRoute
+    prefix="/review",
+    tags=["review page"],
+    include_in_schema=False,
+    route_class=PageRoute,
+    dependencies=[Depends(storable_form)],  # the page's forms reach the database unmodelled
 )
 
 
