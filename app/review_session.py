@@ -1,10 +1,13 @@
-"""Sign-in for the review page: the reviewer's API key in an HttpOnly, SameSite=Strict cookie.
+"""Sign-in for the review page: a server-side session whose random token is the cookie.
 
-Every page request authenticates the cookie with the same key functions as the ``X-API-Key``
-header, so a revoked key ends its page sessions at once. The key is never logged or echoed.
+The API key is checked once, at sign-in, and is never stored in the cookie (HttpOnly,
+SameSite=Strict, Secure over https), logged or echoed. Every page request looks its session up
+in the database, so signing out, the session's expiry or a revoked key end it at once.
 """
 
 from __future__ import annotations
+
+from datetime import timedelta
 
 from fastapi import Request
 from fastapi.responses import Response
@@ -13,14 +16,15 @@ from sqlalchemy.orm import Session
 from app.deps import SessionDep
 from flywheel.errors import AuthenticationError, PermissionDeniedError
 from flywheel.store.keys import Caller, authenticate, require_role
+from flywheel.store.review_sessions import close_session, open_session, session_caller
 
-COOKIE = "scanhd_review_key"
+COOKIE = "scanhd_review_session"
 COOKIE_PATH = "/review"
 PAGE_ROLES = ("reviewer",)  # admins are admitted too
 
 
 class SignInRequired(Exception):  # noqa: N818 (a redirect, not an error)
-    """The request carries no cookie, or one whose key is no longer valid for the page."""
+    """The request carries no cookie, or one whose session has ended."""
 
 
 def sign_in(session: Session, plain_key: str) -> Caller:
@@ -31,17 +35,28 @@ def sign_in(session: Session, plain_key: str) -> Caller:
 def page_caller(request: Request, session: SessionDep) -> Caller:
     """The signed-in reviewer, or :class:`SignInRequired`."""
     try:
-        caller = sign_in(session, request.cookies.get(COOKIE, ""))
+        caller = require_role(session_caller(session, request.cookies.get(COOKIE)), *PAGE_ROLES)
     except (AuthenticationError, PermissionDeniedError) as exc:
         raise SignInRequired from exc
     request.state.caller = caller.name
     return caller
 
 
-def keep_key(response: Response, request: Request, plain_key: str) -> None:
+def start_session(session: Session, request: Request, caller: Caller, lifetime: timedelta) -> str:
+    """A new session for ``caller``, replacing the one this browser had; returns its token."""
+    close_session(session, request.cookies.get(COOKIE))
+    return open_session(session, caller, lifetime)
+
+
+def end_session(session: Session, request: Request) -> None:
+    close_session(session, request.cookies.get(COOKIE))
+
+
+def keep_session(response: Response, request: Request, token: str, lifetime: timedelta) -> None:
     response.set_cookie(
         COOKIE,
-        plain_key.strip(),
+        token,
+        max_age=int(lifetime.total_seconds()),
         path=COOKIE_PATH,
         httponly=True,
         samesite="strict",
@@ -49,5 +64,5 @@ def keep_key(response: Response, request: Request, plain_key: str) -> None:
     )
 
 
-def forget_key(response: Response) -> None:
+def forget_session(response: Response) -> None:
     response.delete_cookie(COOKIE, path=COOKIE_PATH, httponly=True, samesite="strict")

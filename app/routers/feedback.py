@@ -32,7 +32,8 @@ async def create_feedback(
 ) -> FeedbackPublic:
     """The feedback becomes a candidate triplet of the flywheel; ``disagreements`` names the
     parameters that differ from the recommendation. A repeated ``client_feedback_id`` from the
-    same key returns the first feedback."""
+    same key returns the first feedback. A cell key reports only on the recommendations it asked
+    for, unless it was granted every cell's; another cell's recommendation is not found (404)."""
     return await run_in_threadpool(_record, state, body, caller)
 
 
@@ -47,7 +48,12 @@ def _record(state: ServiceState, body: FeedbackCreate, caller: Caller) -> Feedba
     try:
         with transaction(state.sessions) as session:
             row, new = record_feedback(
-                session, state.profile, feedback, key_id=caller.key_id, actor=caller.name
+                session,
+                state.profile,
+                feedback,
+                key_id=caller.key_id,
+                actor=caller.name,
+                of_key=caller.recommendations_of,
             )
             if new:
                 sample = samples.get_sample(session, row.sample_id)
@@ -66,6 +72,11 @@ def _record(state: ServiceState, body: FeedbackCreate, caller: Caller) -> Feedba
         # The same client_feedback_id raced in concurrently: answer with the stored one.
         with transaction(state.sessions) as session:
             row, _ = record_feedback(
-                session, state.profile, feedback, key_id=caller.key_id, actor=caller.name
+                session,
+                state.profile,
+                feedback,
+                key_id=caller.key_id,
+                actor=caller.name,
+                of_key=caller.recommendations_of,
             )
             return feedback_public(row)

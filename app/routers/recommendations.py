@@ -22,4 +22,7 @@ router = APIRouter(prefix="/v1/recommendations", tags=["recommend"])
 def read_recommendation(
     recommendation_id: str, session: SessionDep, caller: ReaderCaller
 ) -> RecommendationDetail:
-    return recommendation_detail(get_recommendation(session, recommendation_id))
+    """A cell key sees only the recommendations it asked for, unless it was granted every
+    cell's (``scanhd keys create --all-cells``); another cell's answers 404."""
+    row = get_recommendation(session, recommendation_id, of_key=caller.recommendations_of)
+    return recommendation_detail(row)

@@ -1,5 +1,5 @@
 """The review page at ``/review``: server-rendered HTML over the same queue and verdict functions
-as the JSON review API, signed in with an API key kept in a cookie."""
+as the JSON review API, signed in with an API key once and then by a server-side session."""
 
 from __future__ import annotations
 
@@ -17,7 +17,15 @@ from sqlalchemy.orm import Session
 
 from app.deps import SessionDep, StateDep
 from app.errors import status_of
-from app.review_session import SignInRequired, forget_key, keep_key, page_caller, sign_in
+from app.review_session import (
+    SignInRequired,
+    end_session,
+    forget_session,
+    keep_session,
+    page_caller,
+    sign_in,
+    start_session,
+)
 from app.review_view import PARAMETER_FIELD, item_view, verdict_from_form
 from app.reviewing import deciding, item_rows
 from app.state import ServiceState
@@ -46,7 +54,7 @@ class PageRoute(APIRoute):
                 return await handle(request)
             except SignInRequired:
                 response = RedirectResponse("/review/sign-in", status_code=303)
-                forget_key(response)
+                forget_session(response)
                 return response
             except ScanHDError as exc:
                 status, _ = status_of(exc)
@@ -92,23 +100,28 @@ def sign_in_form(request: Request) -> Response:
 
 @router.post("/sign-in")
 def submit_sign_in(
-    request: Request, session: SessionDep, api_key: Annotated[str, Form()] = ""
+    request: Request, state: StateDep, api_key: Annotated[str, Form()] = ""
 ) -> Response:
+    lifetime = state.settings.review_session()
     try:
-        caller = sign_in(session, api_key)
+        with transaction(state.sessions) as session:
+            caller = sign_in(session, api_key)
+            token = start_session(session, request, caller, lifetime)
     except (AuthenticationError, PermissionDeniedError) as exc:
         status, _ = status_of(exc)
         return page(request, "sign_in.html", {"error": str(exc)}, status)
     request.state.caller = caller.name
     response = see_other("/review")
-    keep_key(response, request, api_key)
+    keep_session(response, request, token, lifetime)
     return response
 
 
 @router.post("/sign-out")
-def sign_out() -> Response:
+def sign_out(request: Request, state: StateDep) -> Response:
+    with transaction(state.sessions) as session:
+        end_session(session, request)
     response = see_other("/review/sign-in")
-    forget_key(response)
+    forget_session(response)
     return response
 
 

@@ -2,6 +2,10 @@
 
 Keys are 160 random bits, so a plain sha256 (not a slow password hash) already makes a stolen
 table useless, and lookup by prefix keeps verification a single indexed read.
+
+A cell key sees only the recommendations it asked for unless it was created with
+``sees_all_cells`` (a line controller or a dashboard over several cells); reviewers and admins
+see all.
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ import hmac
 import secrets
 from dataclasses import dataclass
 
-from sqlalchemy import select
+from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
 from flywheel.errors import (
@@ -21,7 +25,7 @@ from flywheel.errors import (
     NotFoundError,
     PermissionDeniedError,
 )
-from flywheel.store.models import ApiKey, utc_now
+from flywheel.store.models import ApiKey, ReviewSession, utc_now
 
 ROLES = ("cell", "reviewer", "admin")
 KEY_PREFIX = "shd"
@@ -29,29 +33,51 @@ KEY_PREFIX = "shd"
 
 @dataclass(frozen=True)
 class Caller:
-    """Who is calling: the verified key's id, name and role."""
+    """Who is calling: the verified key's id, name, role and grant."""
 
     key_id: int
     name: str
     role: str
+    sees_all_cells: bool = False
+
+    @property
+    def recommendations_of(self) -> int | None:
+        """The key whose recommendations this caller may see, or None for every key's."""
+        if self.role == "cell" and not self.sees_all_cells:
+            return self.key_id
+        return None
 
 
-def create_key(session: Session, role: str, name: str) -> tuple[ApiKey, str]:
+def caller_of(row: ApiKey) -> Caller:
+    return Caller(row.id, row.name, row.role, row.sees_all_cells)
+
+
+def create_key(
+    session: Session, role: str, name: str, *, sees_all_cells: bool = False
+) -> tuple[ApiKey, str]:
     """Add a key; returns its row and the plain key, which is shown once and never stored."""
     if role not in ROLES:
         raise InvalidInputError(f"unknown role {role!r}; choose one of {', '.join(ROLES)}")
     if not name.strip():
         raise InvalidInputError("a key needs a name")
+    if sees_all_cells and role != "cell":
+        raise InvalidInputError(f"only cell keys take a grant; a {role} key sees every cell")
     prefix = secrets.token_hex(6)
     plain = f"{KEY_PREFIX}_{prefix}_{secrets.token_urlsafe(20)}"
-    row = ApiKey(name=name.strip(), role=role, prefix=prefix, secret_sha256=_digest(plain))
+    row = ApiKey(
+        name=name.strip(),
+        role=role,
+        prefix=prefix,
+        secret_sha256=sha256_hex(plain),
+        sees_all_cells=sees_all_cells,
+    )
     session.add(row)
     session.flush()
     return row, plain
 
 
 def revoke_key(session: Session, prefix_or_name: str) -> ApiKey:
-    """Revoke the key with this prefix (or, when unique, this name)."""
+    """Revoke the key with this prefix (or, when unique, this name), ending its page sessions."""
     rows = session.scalars(
         select(ApiKey).where((ApiKey.prefix == prefix_or_name) | (ApiKey.name == prefix_or_name))
     ).all()
@@ -63,6 +89,7 @@ def revoke_key(session: Session, prefix_or_name: str) -> ApiKey:
             f"{len(live)} active keys are named {prefix_or_name!r}; give the prefix"
         )
     live[0].revoked_at = utc_now()
+    session.execute(delete(ReviewSession).where(ReviewSession.api_key_id == live[0].id))
     return live[0]
 
 
@@ -76,9 +103,9 @@ def authenticate(session: Session, plain: str | None) -> Caller:
     row = session.scalar(select(ApiKey).where(ApiKey.prefix == parts[1]))
     if row is None or row.revoked_at is not None:
         raise AuthenticationError("the API key is not valid")
-    if not hmac.compare_digest(row.secret_sha256, _digest(plain)):
+    if not hmac.compare_digest(row.secret_sha256, sha256_hex(plain)):
         raise AuthenticationError("the API key is not valid")
-    return Caller(row.id, row.name, row.role)
+    return caller_of(row)
 
 
 def require_role(caller: Caller, *roles: str) -> Caller:
@@ -97,5 +124,5 @@ def has_admin(session: Session) -> bool:
     return row is not None
 
 
-def _digest(plain: str) -> str:
+def sha256_hex(plain: str) -> str:
     return hashlib.sha256(plain.encode()).hexdigest()

@@ -38,12 +38,15 @@ def find_recommendation_by_idempotency(
     )
 
 
-def get_recommendation(session: Session, recommendation_id: str) -> RecommendationRecord:
-    row = session.scalar(
-        select(RecommendationRecord)
-        .where(RecommendationRecord.id == recommendation_id)
-        .options(selectinload(RecommendationRecord.feedback))
-    )
+def get_recommendation(
+    session: Session, recommendation_id: str, *, of_key: int | None = None
+) -> RecommendationRecord:
+    """The recommendation, which must have been asked for by key ``of_key`` when one is given:
+    another key's is not found, so a caller cannot tell that it exists."""
+    query = select(RecommendationRecord).where(RecommendationRecord.id == recommendation_id)
+    if of_key is not None:
+        query = query.where(RecommendationRecord.api_key_id == of_key)
+    row = session.scalar(query.options(selectinload(RecommendationRecord.feedback)))
     if row is None:
         raise NotFoundError("recommendation", recommendation_id)
     return row
@@ -65,19 +68,21 @@ def record_feedback(
     *,
     key_id: int,
     actor: str,
+    of_key: int | None = None,
 ) -> tuple[Feedback, bool]:
     """Store feedback and its candidate triplet; returns the row and whether it is new.
 
     The parameters are checked against the sensor profile first (an out-of-profile value raises
     :class:`~scanhd.errors.InvalidConfigurationError` naming the field; nothing is snapped).
-    A repeated ``client_feedback_id`` from the same key returns the first row.
+    A repeated ``client_feedback_id`` from the same key returns the first row. With ``of_key``
+    only that key's recommendations take feedback (see :func:`get_recommendation`).
     """
     key = idempotency_key(key_id, None, feedback.client_feedback_id)
     if key is not None:
         existing = session.scalar(select(Feedback).where(Feedback.idempotency_key == key))
         if existing is not None:
             return existing, False
-    recommendation = get_recommendation(session, feedback.recommendation_id)
+    recommendation = get_recommendation(session, feedback.recommendation_id, of_key=of_key)
     profile.encode(feedback.parameters_used)
     used = {spec.name: feedback.parameters_used[spec.name] for spec in profile.parameters}
     disagreements = [

@@ -145,6 +145,7 @@ def browser() -> Iterator[WebDriver]:
     for argument in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage"):
         options.add_argument(argument)
     options.add_argument("--window-size=1280,1600")
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})  # CSP violations among them
     driver = webdriver.Chrome(options=options, service=ChromeService(str(CHROMEDRIVER)))
     driver.implicitly_wait(5)
     try:

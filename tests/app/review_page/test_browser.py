@@ -25,6 +25,12 @@ def follow(browser: WebDriver, by: str, selector: str) -> None:
     WebDriverWait(browser, 10, ignored_exceptions=(WebDriverException,)).until(staleness_of(page))
 
 
+def policy_violations(browser: WebDriver) -> list[str]:
+    """What the Content-Security-Policy blocked since the last call (Chromium's console)."""
+    entries = browser.get_log("browser")  # type: ignore[no-untyped-call]
+    return [entry["message"] for entry in entries if entry.get("source") == "security"]
+
+
 def sign_in(browser: WebDriver, live: LiveServer) -> None:
     browser.get(f"{live.url}/review/sign-in")
     browser.find_element(By.ID, "api-key").send_keys(live.keys["reviewer"])
@@ -93,6 +99,22 @@ def test_a_reviewer_claims_and_revises_an_item_and_it_leaves_the_queue(
     assert (
         history[0]["reason"] == "review revise by reviewer (parameters: saturated: expose shorter)"
     )
+    assert policy_violations(browser) == []
+
+
+def test_the_api_docs_render_from_the_service_within_their_policy(
+    live_server: LiveServer, browser: WebDriver
+) -> None:
+    policy_violations(browser)
+    browser.get(f"{live_server.url}/docs")
+    WebDriverWait(browser, 30).until(
+        lambda page: "/v1/recommend" in page.find_element(By.ID, "swagger-ui").text
+    )
+    assert browser.find_element(By.CSS_SELECTOR, ".info .title").text.startswith("ScanHD")
+    operation = browser.find_element(By.ID, "operations-recommend-recommend_v1_recommend_post")
+    operation.find_element(By.CSS_SELECTOR, ".opblock-summary").click()
+    assert operation.find_element(By.CSS_SELECTOR, ".opblock-body")  # expanded, icons drawn
+    assert policy_violations(browser) == []
 
 
 def test_a_page_without_the_cookie_redirects_to_sign_in(

@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import hashlib
+from datetime import timedelta
 from typing import Any
 
 import pytest
+from sqlalchemy import select, update
 
+from app.review_session import COOKIE
 from flywheel.review import queue
 from flywheel.store import keys
 from flywheel.store.database import transaction
+from flywheel.store.models import ReviewSession, utc_now
+from flywheel.store.review_sessions import open_session
 from scanhd.profile import SensorProfile
 from tests.app.review_page.conftest import queue_saturated_scan, review_item_of
 from tests.app.service.conftest import Service
@@ -26,24 +32,80 @@ def queued_item(service: Service, photo: bytes) -> dict[str, Any]:
     return review_item_of(service.client, service.keys["reviewer"], sample_id)
 
 
-def test_sign_in_keeps_the_key_in_a_strict_http_only_cookie(service: Service) -> None:
+def session_token(response: Any) -> str:
+    """The session token a sign-in answer sets in its cookie."""
+    cookie = response.headers["set-cookie"]
+    assert cookie.startswith(f"{COOKIE}=")
+    return str(cookie.removeprefix(f"{COOKIE}=").split(";", 1)[0])
+
+
+def stored_sessions(service: Service) -> list[ReviewSession]:
+    with service.session() as session:
+        return list(session.scalars(select(ReviewSession)))
+
+
+def with_cookie(token: str) -> dict[str, str]:
+    return {"Cookie": f"{COOKIE}={token}"}
+
+
+def test_sign_in_keeps_a_random_session_id_not_the_key_in_a_strict_cookie(
+    service: Service,
+) -> None:
+    plain = service.keys["reviewer"]
     response = sign_in(service)
     assert (response.status_code, response.headers["location"]) == (303, "/review")
     cookie = response.headers["set-cookie"]
-    assert cookie.startswith(f"scanhd_review_key={service.keys['reviewer']};")
-    for attribute in ("HttpOnly", "Path=/review", "SameSite=strict"):
+    token = session_token(response)
+    assert plain not in cookie and plain.split("_", 2)[2] not in cookie
+    assert len(token) >= 40
+    hours = service.state.settings.review_session_hours
+    for attribute in ("HttpOnly", "Path=/review", "SameSite=strict", f"Max-Age={hours * 3600:.0f}"):
         assert attribute in cookie
     assert "Secure" not in cookie
+    # The database keeps only the token's sha256, and nothing of the key.
+    with service.session() as session:
+        (row,) = session.execute(select(ReviewSession.__table__)).all()
+    assert row.token_sha256 == hashlib.sha256(token.encode()).hexdigest()
+    assert not any(secret in str(value) for value in row for secret in (token, plain))
 
     page = service.client.get("/review")
     assert page.status_code == 200
     assert "Signed in as <strong>reviewer</strong>" in page.text
-    assert service.keys["reviewer"] not in page.text
+    assert plain not in page.text and token not in page.text
 
+    again = sign_in(service)
+    assert session_token(again) != token
+    assert len(stored_sessions(service)) == 1  # the new sign-in replaced this browser's session
+    assert "Secure" in sign_in(service, base="https://testserver").headers["set-cookie"]
+
+
+def test_signing_out_ends_the_session_on_the_server(service: Service) -> None:
+    token = session_token(sign_in(service))
     signed_out = service.client.post("/review/sign-out", follow_redirects=False)
     assert signed_out.headers["location"] == "/review/sign-in"
-    assert service.client.get("/review", follow_redirects=False).status_code == 303
-    assert "Secure" in sign_in(service, base="https://testserver").headers["set-cookie"]
+    assert f'{COOKIE}=""' in signed_out.headers["set-cookie"]
+    assert stored_sessions(service) == []
+    # A copy of the cookie taken before the sign-out no longer opens a page.
+    replayed = service.client.get("/review", headers=with_cookie(token), follow_redirects=False)
+    assert (replayed.status_code, replayed.headers["location"]) == (303, "/review/sign-in")
+
+
+def test_an_expired_session_or_a_key_in_the_cookie_does_not_open_a_page(
+    service: Service,
+) -> None:
+    token = session_token(sign_in(service))
+    assert service.client.get("/review", headers=with_cookie(token)).status_code == 200
+    with transaction(service.state.sessions) as session:
+        open_session(session, keys.authenticate(session, service.keys["admin"]), timedelta(hours=1))
+    with transaction(service.state.sessions) as session:  # the shift is over
+        session.execute(update(ReviewSession).values(expires_at=utc_now() - timedelta(seconds=1)))
+    for cookie in (token, service.keys["reviewer"], "made-up"):
+        response = service.client.get(
+            "/review", headers=with_cookie(cookie), follow_redirects=False
+        )
+        assert (response.status_code, response.headers["location"]) == (303, "/review/sign-in")
+    sign_in(service)
+    assert len(stored_sessions(service)) == 1  # a sign-in clears every expired session
 
 
 @pytest.mark.parametrize(
@@ -73,9 +135,10 @@ def test_admins_may_sign_in_and_a_revoked_key_ends_the_page_session(service: Ser
     assert service.client.get("/review").status_code == 200
     with transaction(service.state.sessions) as session:
         keys.revoke_key(session, "admin")
+    assert stored_sessions(service) == []
     response = service.client.get("/review", follow_redirects=False)
     assert (response.status_code, response.headers["location"]) == (303, "/review/sign-in")
-    assert 'scanhd_review_key=""' in response.headers["set-cookie"]
+    assert f'{COOKIE}=""' in response.headers["set-cookie"]
 
 
 def test_every_page_without_a_valid_cookie_redirects_to_sign_in(
@@ -108,9 +171,10 @@ def test_refused_actions_show_the_item_with_the_reason_and_its_status(
     claimed = service.client.post(f"{item}/claim", follow_redirects=False)
     assert (claimed.status_code, claimed.headers["location"]) == (303, item)
     assert 'id="release"' in service.client.get(item).text
-    taken = service.client.post(
-        f"{item}/claim", headers={"Cookie": f"scanhd_review_key={service.keys['admin']}"}
-    )
+    with transaction(service.state.sessions) as session:
+        admin = keys.authenticate(session, service.keys["admin"])
+        admin_token = open_session(session, admin, timedelta(hours=1))
+    taken = service.client.post(f"{item}/claim", headers=with_cookie(admin_token))
     assert taken.status_code == 409
     assert "is claimed by reviewer" in taken.text
 

@@ -22,7 +22,7 @@ from app.main import create_app
 from app.settings import Settings
 from app.state import ServiceState
 from flywheel.store import keys, versions
-from flywheel.store.database import make_engine, session_factory, transaction
+from flywheel.store.database import make_engine, session_factory, sqlite_url, transaction, upgrade
 from scanhd import artifact
 
 ROLES = ("cell", "reviewer", "admin")
@@ -168,4 +168,16 @@ def role_keys(url: str) -> dict[str, str]:
 def service(backend: str, tmp_path: Path, model: Artifact) -> Iterator[Service]:
     register(backend, model, active=model.version)
     with running(backend, tmp_path / "data", role_keys(backend)) as started:
+        yield started
+
+
+@pytest.fixture(scope="module")
+def sqlite_service(tmp_path_factory: pytest.TempPathFactory, model: Artifact) -> Iterator[Service]:
+    """One service on SQLite for a module whose tests involve the database in no way of their
+    own (headers, the docs page)."""
+    root = tmp_path_factory.mktemp("service")
+    url = sqlite_url(root / "scanhd.db")
+    upgrade(url)
+    register(url, model, active=model.version)
+    with running(url, root / "data", role_keys(url)) as started:
         yield started
