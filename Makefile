@@ -40,5 +40,6 @@ evaluate: install
 
 bench: install
 	$(PY) -m benchmarks.core
+	$(PY) -m benchmarks.photos
 	$(PY) -m benchmarks.flywheel
 	$(PY) -m benchmarks.service

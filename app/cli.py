@@ -252,9 +252,10 @@ def _recommend(arguments: argparse.Namespace) -> None:
     encoder = _encoder_for(loaded, arguments)
     artifact.ensure_encoder(loaded.manifest, encoder.fingerprint(), str(arguments.model))
     if arguments.batch is not None:
-        requests = _read_batch(arguments.batch)
+        requests = _read_batch(arguments.batch, encoder.decode_size)
     else:
-        requests = [(read_image(arguments.image), check_instruction(arguments.instruction))]
+        image = read_image(arguments.image, min_size=encoder.decode_size)
+        requests = [(image, check_instruction(arguments.instruction))]
     recommendations = loaded.recommender.recommend(
         encoder.encode_images([image for image, _ in requests]),
         encoder.encode_texts([text for _, text in requests]),
@@ -275,8 +276,9 @@ def _encoder_for(loaded: artifact.ModelArtifact, arguments: argparse.Namespace) 
     )
 
 
-def _read_batch(path: Path) -> list[tuple[Image.Image, str]]:
-    """Read and check every request line before any is answered; image paths are as given."""
+def _read_batch(path: Path, min_size: tuple[int, int]) -> list[tuple[Image.Image, str]]:
+    """Read and check every request line before any is answered; image paths are as given,
+    photos are decoded to no less than ``min_size``."""
     source = str(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -294,7 +296,7 @@ def _read_batch(path: Path) -> list[tuple[Image.Image, str]]:
         except ScanHDError as exc:
             raise DatasetError(source, str(exc), number, "instruction") from exc
         try:
-            image = read_image(record["image"])
+            image = read_image(record["image"], min_size=min_size)
         except ScanHDError as exc:
             raise DatasetError(source, str(exc), number, "image") from exc
         requests.append((image, instruction))

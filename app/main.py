@@ -29,6 +29,7 @@ from app.storable import storable_request
 from flywheel.review.store_checks import StoreChecker
 from flywheel.store.database import ensure_at_head, make_engine, session_factory
 from flywheel.store.photos import PhotoStore
+from scanhd.allocator import return_large_blocks
 from scanhd.encoders import build_encoder
 from scanhd.profile import load_profile
 
@@ -106,6 +107,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # processes, and OpenBLAS's own threads made a 0.3 ms projection take 20-300 ms when
         # several requests (or other processes) wanted the same cores.
         blas = threadpool_limits(limits=1, user_api="blas")
+        return_large_blocks()  # a large photo's memory is given back once it is freed
         state = await run_in_threadpool(build_state, settings)
         app.state.scanhd = state
         state.registry.follow(settings.model_poll_seconds)

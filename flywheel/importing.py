@@ -21,7 +21,7 @@ from flywheel.store.models import Contribution, Sample
 from flywheel.store.photos import PhotoStore
 from scanhd.dataset import Dataset
 from scanhd.encoders.base import FloatArray
-from scanhd.images import decode_image, image_format, read_image_bytes
+from scanhd.images import read_image_bytes
 from scanhd.splits import IntArray, key_split
 
 CheckBatch = Callable[[Sequence[Sample], FloatArray], list[list[dict[str, Any]]]]
@@ -63,7 +63,8 @@ def import_dataset(
 ) -> ImportSummary:
     """Store every sample of ``dataset``; ``learned_by`` names a model already trained on it.
 
-    ``image_embeddings`` ``(n, d_o)`` are the dataset's photo embeddings in sample order.
+    ``image_embeddings`` ``(n, d_o)`` are the dataset's photo embeddings in sample order; the
+    photos were decoded to compute them, so they are stored without decoding them again.
     """
     keys = dataset.column("key")
     train = set(training_rows(keys, holdout_share, seed).tolist())
@@ -74,7 +75,7 @@ def import_dataset(
             tqdm(dataset.samples, desc="import", unit="sample", disable=not progress)
         ):
             data = read_image_bytes(item.image)
-            sha256 = photos.put(session, data, decode_image(data), image_format(data))
+            sha256 = photos.put(session, data)
             row = samples.add_sample(
                 session,
                 samples.SampleInput(

@@ -27,7 +27,8 @@ def image_embeddings(
     for row in rows:
         if row.image_embedding is None:
             data, _ = photos.read(session, row.photo_sha256)
-            embedding = encoder.encode_images([decode_image(data)])[0]
+            image = decode_image(data, min_size=encoder.decode_size)
+            embedding = encoder.encode_images([image])[0]
             row.image_embedding = embedding.astype(np.float32).tobytes()
     if not rows:
         return np.zeros((0, encoder.image_dim), dtype=np.float32)

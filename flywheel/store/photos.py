@@ -8,12 +8,12 @@ import os
 import tempfile
 from pathlib import Path
 
-from PIL import Image
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
 from flywheel.errors import NotFoundError, StorageFullError
 from flywheel.store.models import Photo, utc_now
+from scanhd.images import image_header
 
 MEDIA_TYPES = {"JPEG": "image/jpeg", "PNG": "image/png", "BMP": "image/bmp", "TIFF": "image/tiff"}
 EXTENSIONS = {"image/jpeg": "jpg", "image/png": "png", "image/bmp": "bmp", "image/tiff": "tiff"}
@@ -31,21 +31,22 @@ class PhotoStore:
     def path_of(self, sha256: str, media_type: str) -> Path:
         return self.root / sha256[:2] / f"{sha256}.{EXTENSIONS[media_type]}"
 
-    def put(self, session: Session, data: bytes, image: Image.Image, format_name: str) -> str:
-        """Store a decoded photo's bytes (once per content), add its row; returns the sha256."""
+    def put(self, session: Session, data: bytes) -> str:
+        """Store the bytes of a photo :func:`~scanhd.images.decode_image` accepted (once per
+        content), add its row with the format and size its header gives; returns the sha256."""
         sha256 = hashlib.sha256(data).hexdigest()
-        media_type = MEDIA_TYPES[format_name]
+        header = image_header(data)
+        media_type = MEDIA_TYPES[header.format]
         path = self.path_of(sha256, media_type)
         if not path.exists():
             self._write(path, data)
         if session.get(Photo, sha256) is None:
-            width, height = image.size
             row = {
                 "sha256": sha256,
                 "media_type": media_type,
                 "size_bytes": len(data),
-                "width": width,
-                "height": height,
+                "width": header.width,
+                "height": header.height,
                 "created_at": utc_now(),
             }
             # The same photo may arrive from two cells at once: the second insert is a no-op

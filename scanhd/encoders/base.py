@@ -17,6 +17,14 @@ from PIL import Image
 
 FloatArray = NDArray[np.float32]
 
+DECODE_MARGIN = 4
+"""Photos are decoded to at least this many times an encoder's input size each way.
+
+The photos the models are trained on (640x480, four times the photometric grid) then decode
+exactly as at full size, so their cached embeddings and the trained models stay valid, while a
+40 MP photo still decodes at an eighth of its size.
+"""
+
 
 @runtime_checkable
 class Encoder(Protocol):
@@ -39,6 +47,15 @@ class Encoder(Protocol):
     @property
     def text_dim(self) -> int:
         """Length of one text embedding."""
+        ...
+
+    @property
+    def decode_size(self) -> tuple[int, int]:
+        """The smallest upright ``(width, height)`` a photo is decoded to for this encoder.
+
+        Its input size times :data:`DECODE_MARGIN`; larger photos are reduced while they are
+        decoded (``min_size`` of :func:`scanhd.images.decode_image`).
+        """
         ...
 
     def fingerprint(self) -> str:

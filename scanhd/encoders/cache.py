@@ -71,7 +71,7 @@ class EmbeddingCache:
 
         def compute(batch: list[bytes]) -> FloatArray:
             return self.encoder.encode_images(
-                [_decode(sources[digest], digest) for digest in batch]
+                [_decode(sources[digest], digest, self.encoder.decode_size) for digest in batch]
             )
 
         return self._embed(self._images, "photo", digests, compute, progress, batch_size)
@@ -123,14 +123,15 @@ def _batches(items: list[bytes], size: int) -> Iterator[list[bytes]]:
         yield items[start : start + size]
 
 
-def _decode(path: Path, digest: bytes) -> Image.Image:
-    """Decode ``path``, refusing a file whose bytes changed since they were hashed."""
+def _decode(path: Path, digest: bytes, min_size: tuple[int, int]) -> Image.Image:
+    """Decode ``path`` to no less than ``min_size``, refusing a file whose bytes changed since
+    they were hashed."""
     data = read_image_bytes(path)
     if hashlib.sha256(data).digest() != digest:
         raise ImageError(
             "unreadable", f"{path}: the file changed while it was being embedded", source=str(path)
         )
-    return decode_image(data, name=str(path))
+    return decode_image(data, name=str(path), min_size=min_size)
 
 
 def _write_description(directory: Path, encoder: Encoder, fingerprint: str) -> None:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
-from scanhd.encoders.base import FloatArray
+from scanhd.encoders.base import DECODE_MARGIN, FloatArray
 from scanhd.encoders.hashing import file_sha256
 from scanhd.encoders.offline import require_offline
 from scanhd.encoders.threads import FairLock, torch_threads
@@ -91,6 +91,14 @@ class ClipEncoder:
     @property
     def text_dim(self) -> int:
         return int(self._config["embed_dim"])
+
+    @property
+    def decode_size(self) -> tuple[int, int]:
+        """The vision tower's input side times the decode margin, for both sides: the
+        preprocessing resizes the shorter side to the input side, then crops the centre."""
+        size = self._config["vision_cfg"].get("image_size", 224)
+        side = DECODE_MARGIN * int(max(size) if isinstance(size, list | tuple) else size)
+        return (side, side)
 
     def fingerprint(self) -> str:
         """``clip:<architecture>:<config sha256 prefix>:<checkpoint sha256>``."""

@@ -14,8 +14,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from scanhd.encoders.base import FloatArray
+from scanhd.encoders.base import DECODE_MARGIN, FloatArray
 from scanhd.encoders.lexical import DEFAULT_LEXICAL_DIM, LEXICAL_VERSION, lexical_features
+from scanhd.encoders.photometric import HEIGHT as DESCRIPTOR_HEIGHT
+from scanhd.encoders.photometric import WIDTH as DESCRIPTOR_WIDTH
 from scanhd.encoders.photometric import PhotometricDescriptor
 from scanhd.encoders.text import MiniLMTextEncoder
 
@@ -65,6 +67,11 @@ class LiteEncoder:
     def text_blocks(self) -> tuple[int, ...]:
         """Widths of the parts of a text embedding: MiniLM, then the lexical hypervector."""
         return (self.text.dim, self.lexical_dim) if self.lexical_dim else (self.text.dim,)
+
+    @property
+    def decode_size(self) -> tuple[int, int]:
+        """The photometric descriptor's 160x120 grid times the decode margin."""
+        return (DECODE_MARGIN * DESCRIPTOR_WIDTH, DECODE_MARGIN * DESCRIPTOR_HEIGHT)
 
     def fingerprint(self) -> str:
         lexical = f":{LEXICAL_VERSION}-{self.lexical_dim}" if self.lexical_dim else ""

@@ -36,6 +36,10 @@ class CountingEncoder:
     def text_dim(self) -> int:
         return self.inner.text_dim
 
+    @property
+    def decode_size(self) -> tuple[int, int]:
+        return self.inner.decode_size
+
     def fingerprint(self) -> str:
         return self.inner.fingerprint() + self.suffix
 

@@ -15,7 +15,6 @@ import pytest
 from flywheel.store import samples
 from flywheel.store.database import transaction
 from flywheel.store.photos import PhotoStore
-from scanhd.images import decode_image
 from tests.app.service.conftest import Artifact, Service, register, role_keys, running
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -36,9 +35,7 @@ def wait_for(service: Service, job: dict[str, Any]) -> dict[str, Any]:
 def add_canonical_samples(service: Service, photo: bytes) -> None:
     """Two canonical training samples of one photo, under keys of their own."""
     with transaction(service.state.sessions) as session:
-        sha256 = PhotoStore(service.data_dir / "photos").put(
-            session, photo, decode_image(photo), "JPEG"
-        )
+        sha256 = PhotoStore(service.data_dir / "photos").put(session, photo)
         for index in range(2):
             row = samples.add_sample(
                 session,

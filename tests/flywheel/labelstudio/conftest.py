@@ -24,7 +24,6 @@ from flywheel.store.database import transaction
 from flywheel.store.models import ReviewItem, Sample, Verdict
 from flywheel.store.photos import PhotoStore
 from scanhd.encoders import build_encoder
-from scanhd.images import decode_image
 from scanhd.profile import SensorProfile
 from tests.flywheel.store.conftest import add_recommendation
 from tests.flywheel.store.conftest import sessions as sessions  # the shared database fixture
@@ -54,7 +53,7 @@ def _add_failing_sample(
     session: Session, photos: PhotoStore, *, seed: int, score: float
 ) -> ReviewItem:
     data = encoded("PNG", seed=seed)
-    sha256 = photos.put(session, data, decode_image(data), "PNG")
+    sha256 = photos.put(session, data)
     sample = samples.add_sample(
         session,
         samples.SampleInput(

@@ -19,7 +19,6 @@ from flywheel.store.database import transaction
 from flywheel.store.models import ReviewItem, Sample, Verdict
 from flywheel.store.photos import PhotoStore
 from scanhd.errors import InvalidConfigurationError
-from scanhd.images import decode_image
 from scanhd.profile import SensorProfile, load_profile
 from tests.flywheel.store.conftest import ADVICE
 from tests.flywheel.store.conftest import sessions as sessions  # the shared database fixture
@@ -28,7 +27,7 @@ from tests.photos import encoded
 
 def add_sample(session: Session, photos: PhotoStore, seed: int = 0, **changes: Any) -> Sample:
     data = encoded("JPEG", seed=seed)
-    sha256 = photos.put(session, data, decode_image(data), "JPEG")
+    sha256 = photos.put(session, data)
     fields: dict[str, Any] = {
         "instruction": "check the solder joints up close",
         "photo_sha256": sha256,

@@ -12,7 +12,6 @@ from flywheel.store import keys, versions
 from flywheel.store.database import make_engine, session_factory, transaction
 from flywheel.store.models import RecommendationRecord
 from flywheel.store.photos import PhotoStore
-from scanhd.images import decode_image
 from tests.photos import encoded
 
 ADVICE = {
@@ -56,7 +55,7 @@ def add_recommendation(
         versions.set_active(session, "v1", "test")
     key, _ = keys.create_key(session, "cell", f"cell-{seed}")
     data = encoded("JPEG", seed=seed)
-    sha256 = photos.put(session, data, decode_image(data), "JPEG")
+    sha256 = photos.put(session, data)
     record = RecommendationRecord(
         api_key_id=key.id,
         cell_id=cell_id,

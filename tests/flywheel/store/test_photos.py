@@ -9,7 +9,6 @@ from flywheel.errors import NotFoundError
 from flywheel.store.database import transaction
 from flywheel.store.models import Photo
 from flywheel.store.photos import PhotoStore
-from scanhd.images import decode_image
 from tests.photos import encoded
 
 
@@ -20,7 +19,7 @@ def test_a_photo_is_stored_under_the_sha256_of_its_bytes(
     store = PhotoStore(tmp_path / "photos")
     data = encoded(fmt, size=(40, 30))
     with transaction(sessions) as session:
-        sha256 = store.put(session, data, decode_image(data), fmt)
+        sha256 = store.put(session, data)
     assert sha256 == hashlib.sha256(data).hexdigest()
     path = tmp_path / "photos" / sha256[:2] / f"{sha256}.{extension}"
     assert path.read_bytes() == data
@@ -36,7 +35,7 @@ def test_the_same_photo_is_kept_once(sessions: sessionmaker[Session], tmp_path: 
     data = encoded("PNG")
     for _ in range(2):
         with transaction(sessions) as session:
-            store.put(session, data, decode_image(data), "PNG")
+            store.put(session, data)
     with sessions() as session:
         assert session.scalar(select(func.count()).select_from(Photo)) == 1
     files = [path for path in (tmp_path / "photos").rglob("*") if path.is_file()]
