@@ -3,7 +3,8 @@
 A cell controller that waits seconds for its parameters stalls its robot; one told at once to
 retry (``Retry-After``) can try another replica or come back when the burst is over. The count
 is per worker process (each is one event loop); the health checks and metrics are never shed, so
-monitoring sees an overloaded service as alive and ready.
+monitoring sees an overloaded service as alive and ready. A refusal closes its connection, so the
+client's retry lands on whichever worker accepts first.
 """
 
 from __future__ import annotations
@@ -50,6 +51,10 @@ async def _shed(send: Send, limit: int) -> None:
                 (b"content-type", b"application/json"),
                 (b"content-length", str(len(body)).encode()),
                 (b"retry-after", str(RETRY_AFTER_S).encode()),
+                # The client's next connection is accepted by whichever worker gets to it first,
+                # the least busy one: uvicorn's workers share a socket, and keep-alive
+                # connections otherwise stay where they were first accepted (7 of 8 on one).
+                (b"connection", b"close"),
             ],
         }
     )

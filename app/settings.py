@@ -67,9 +67,10 @@ class Settings(BaseSettings):
     max_inflight: int = Field(8, ge=1, le=10_000)
     """Requests one worker answers at once; beyond them it answers 503 with ``Retry-After`` at
     once instead of queueing (health checks and metrics are never refused). A worker has one
-    core's worth of work, so requests admitted beyond a few only wait behind each other: with 8,
-    the accepted requests of a 2-worker service under 32 concurrent clients stay within 250 ms
-    (``make bench``)."""
+    core's worth of work, so requests admitted beyond a few only wait behind each other: at about
+    20 ms of CPU per answer (``make bench``), 8 keeps an accepted request's wait near 160 ms on a
+    free core, under the 250 ms a cell can afford, and does not refuse the 4 requests per worker
+    of 8 steady clients."""
 
     model_poll_seconds: float = Field(0.5, gt=0, le=5)
     """How often each worker checks which model version is active."""

@@ -61,6 +61,7 @@ def test_requests_beyond_the_limit_get_503_at_once_and_the_limit_frees_again(
         error = assert_error(shed, 503, "overloaded")
         assert str(LIMIT) in error["message"]
         assert shed.headers["Retry-After"] == "1"
+        assert shed.headers["Connection"] == "close"  # the retry may go to another worker
         assert limited.client.get("/blocking").status_code == 503
         for exempt in ("/healthz", "/readyz", "/metrics"):
             assert limited.client.get(exempt).status_code == 200, exempt
