@@ -1,6 +1,8 @@
 """The ``scanhd`` command line: generate the default world, train, recommend.
 
-Domain errors become one line on stderr and exit status 1; usage errors exit with status 2.
+Domain errors become one line on stderr and exit status 1; usage errors exit with status 2; a
+reader of the output that goes away (``| head -1``) ends the command with status 141, without a
+traceback.
 Outputs are written to a temporary path and renamed, so a failed run leaves nothing behind.
 """
 
@@ -9,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import tempfile
 from collections.abc import Sequence
@@ -39,6 +42,9 @@ from scanhd.training import TrainingConfig, annotate_dataset, embed_dataset
 from scanhd.validation import check_instruction
 
 DEFAULT_DATA_DIR = "var"
+EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE
+"""What a shell reports for a program ended by SIGPIPE, the status of ``yes | head -1``'s
+``yes``; Python ignores SIGPIPE and raises BrokenPipeError instead."""
 QUICK_EVALUATION = EvaluationConfig(
     training=TrainingConfig(dim=2048, epochs=5), fractions=(0.5, 1.0)
 )
@@ -57,9 +63,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("recommend: --instruction goes with --image, not with --batch")
     try:
         arguments.handler(arguments)
+        sys.stdout.flush()  # a reader that went away shows here, not at exit
     except ScanHDError as error:
         print(f"scanhd: error: {error}", file=sys.stderr)
         return 1
+    except BrokenPipeError:
+        # What the command did stays done (commands commit before they print); the rest of the
+        # output goes nowhere, so that the flush at exit does not fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     return 0
 
 

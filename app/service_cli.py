@@ -6,7 +6,7 @@ import argparse
 import os
 import shutil
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
@@ -97,20 +97,24 @@ def _db_upgrade(arguments: argparse.Namespace) -> None:
 
 
 def _keys_create(arguments: argparse.Namespace) -> None:
-    with _session() as session:
+    def create(session: Session) -> str:
         row, plain = keys.create_key(
             session, arguments.role, arguments.name, sees_all_cells=arguments.all_cells
         )
         scope = ", every cell's recommendations" if row.sees_all_cells else ""
-        print(
+        return (
             f"{plain}\n(role {row.role}{scope}, name {row.name}, prefix {row.prefix}; shown once)"
         )
 
+    print_committed(create)
+
 
 def _keys_revoke(arguments: argparse.Namespace) -> None:
-    with _session() as session:
+    def revoke(session: Session) -> str:
         row = keys.revoke_key(session, arguments.key)
-        print(f"revoked key {row.prefix} ({row.name}, role {row.role})")
+        return f"revoked key {row.prefix} ({row.name}, role {row.role})"
+
+    print_committed(revoke)
 
 
 def _keys_list(arguments: argparse.Namespace) -> None:
@@ -137,6 +141,15 @@ def database_sessions() -> Iterator[sessionmaker[Session]]:
         yield session_factory(engine)
     finally:
         engine.dispose()
+
+
+def print_committed(change: Callable[[Session], str]) -> None:
+    """Make ``change`` in a transaction on the configured database and print what it returns
+    once the transaction is committed, so that what the output shows (a new key) is stored even
+    when the output's reader goes away mid-line (``scanhd keys create ... | head -1``)."""
+    with _session() as session:
+        report = change(session)
+    print(report)
 
 
 @contextmanager

@@ -1,10 +1,15 @@
 import hashlib
+import os
+import shlex
+import subprocess
+import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 from sqlalchemy import select
 
-from app.cli import main
+from app.cli import EXIT_BROKEN_PIPE, main
 from flywheel.errors import AuthenticationError
 from flywheel.store.database import (
     UPGRADE_HINT,
@@ -122,5 +127,64 @@ def test_db_upgrade_creates_the_default_sqlite_file(
     engine = make_engine(sqlite_url(tmp_path / "fresh" / "scanhd.db"))
     try:
         ensure_at_head(engine)
+    finally:
+        engine.dispose()
+
+
+@dataclass(frozen=True)
+class Piped:
+    """What the reader printed, scanhd's stderr and scanhd's exit status."""
+
+    read: str
+    errors: str
+    status: int
+
+
+def scanhd_piped(arguments: list[str], reader: str, tmp_path: Path, *, unbuffered: bool) -> Piped:
+    """``scanhd ARGUMENTS | READER`` through bash, on the database of the environment."""
+    stderr = tmp_path / "scanhd.err"
+    scanhd = shlex.join([sys.executable, "-m", "app.cli", *arguments])
+    script = f"{scanhd} 2>{shlex.quote(str(stderr))} | {reader}; exit ${{PIPESTATUS[0]}}"
+    environment = {**os.environ, "PYTHONUNBUFFERED": "1" if unbuffered else ""}
+    run = subprocess.run(
+        ["bash", "-c", script], env=environment, capture_output=True, text=True, check=False
+    )
+    return Piped(run.stdout, stderr.read_text(encoding="utf-8"), run.returncode)
+
+
+def test_a_key_printed_through_head_is_stored(configured: str, tmp_path: Path) -> None:
+    assert main(["db", "upgrade"]) == 0
+    engine = make_engine(configured)
+    try:
+        for run in range(5):  # a run lost its key 4 times out of 5 (the tester's count)
+            name = f"piped {run}"
+            create = ["keys", "create", "--role", "cell", "--name", name]
+            piped = scanhd_piped(create, "head -1", tmp_path, unbuffered=True)
+            assert piped.errors == "" and piped.status in (0, EXIT_BROKEN_PIPE), piped
+            plain = piped.read.strip()
+            with session_factory(engine)() as session:
+                assert authenticate(session, plain).name == name
+    finally:
+        engine.dispose()
+
+
+@pytest.mark.parametrize("unbuffered", [True, False], ids=["unbuffered", "buffered"])
+def test_a_reader_gone_before_the_output_keeps_the_change(
+    configured: str, tmp_path: Path, unbuffered: bool
+) -> None:
+    assert main(["db", "upgrade"]) == 0
+    create = ["keys", "create", "--role", "cell", "--name", "unread"]
+    created = scanhd_piped(create, "true", tmp_path, unbuffered=unbuffered)
+    assert (created.status, created.errors) == (EXIT_BROKEN_PIPE, "")
+    engine = make_engine(configured)
+    try:
+        with session_factory(engine)() as session:
+            row = session.scalars(select(ApiKey).where(ApiKey.name == "unread")).one()
+            assert row.revoked_at is None
+        revoked = scanhd_piped(["keys", "revoke", "unread"], "true", tmp_path, unbuffered=True)
+        assert (revoked.status, revoked.errors) == (EXIT_BROKEN_PIPE, "")
+        with session_factory(engine)() as session:
+            row = session.scalars(select(ApiKey).where(ApiKey.name == "unread")).one()
+            assert row.revoked_at is not None
     finally:
         engine.dispose()
