@@ -5,7 +5,7 @@ SCANHD := $(VENV)/bin/scanhd
 export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
 
-.PHONY: install test lint serve train evaluate bench clean
+.PHONY: install test lint serve train evaluate bench chaos clean
 
 $(VENV)/.installed: pyproject.toml tests/labelstudio-requirements.txt
 	python3 -m venv $(VENV)
@@ -43,3 +43,8 @@ bench: install
 	$(PY) -m benchmarks.photos
 	$(PY) -m benchmarks.flywheel
 	$(PY) -m benchmarks.service
+	$(PY) -m benchmarks.soak
+
+# Faults under load (kill -9, PostgreSQL stopped, photo disk full); needs root, not run by CI.
+chaos: install
+	$(PY) -m benchmarks.chaos

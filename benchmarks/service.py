@@ -25,13 +25,6 @@ import contextlib
 import http.client
 import itertools
 import json
-import os
-import re
-import shutil
-import signal
-import socket
-import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -39,12 +32,25 @@ from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
 
 import httpx
 
+from benchmarks.cell_path import bench_cell_path, cpu_seconds
 from benchmarks.figures import at_least, at_most, percentiles_ms, row, section
 from benchmarks.flywheel import bench_correction
+from benchmarks.serving import (
+    GIB,
+    HOST,
+    WORKERS,
+    Server,
+    create_key,
+    free_port,
+    get,
+    link_shared_data,
+    post_json,
+    rss_bytes,
+    running_server,
+)
 from flywheel.models import train_model
 from flywheel.store import versions
 from flywheel.store.database import make_engine, session_factory, sqlite_url, transaction
@@ -55,15 +61,6 @@ from scanhd.encoders.lite import LiteEncoder
 from scanhd.profile import load_profile
 from scanhd.training import TrainingConfig
 
-HOST = "127.0.0.1"
-WORKERS = 2
-START_TIMEOUT_S = 600.0
-"""First start on a fresh machine generates and embeds the world before training."""
-STOP_TIMEOUT_S = 30.0
-REQUEST_TIMEOUT_S = 30.0
-STAGES = ("decode", "encode", "inference", "storage")
-ADMIN_KEY = re.compile(r"admin API key[^:]*: (\S+)")
-GIB = 1024**3
 SOAK_LIMIT_S = 360.0
 """The soak stops here even if not all its requests were sent (a busy machine)."""
 
@@ -85,216 +82,6 @@ class Result:
     """HTTP status, or 0 when the connection failed."""
     model_version: str | None
     timings: dict[str, float]
-
-
-@dataclass
-class Server:
-    """A running ``scanhd serve`` subprocess and what the bench needs to talk to it."""
-
-    process: subprocess.Popen[str]
-    data_dir: Path
-    port: int
-    log: IO[str]
-    admin_key: str = ""
-    cell_key: str = ""
-    prepared_s: float = 0.0
-    """From launch to the admin key on stdout: migrate, train and register the default model."""
-    ready_s: float = 0.0
-    """From launch until every worker has finished its startup and ``/readyz`` answers."""
-
-    def env(self) -> dict[str, str]:
-        return service_env(self.data_dir)
-
-    def worker_pids(self) -> list[int]:
-        """The uvicorn worker processes (spawned children of the supervisor)."""
-        pids = []
-        for child in _children(self.process.pid):
-            try:
-                command = Path(f"/proc/{child}/cmdline").read_bytes()
-            except OSError:
-                continue
-            if b"spawn_main" in command:
-                pids.append(child)
-        return sorted(pids)
-
-    def connection(self) -> http.client.HTTPConnection:
-        return http.client.HTTPConnection(HOST, self.port, timeout=REQUEST_TIMEOUT_S)
-
-
-def service_env(data_dir: Path) -> dict[str, str]:
-    """The environment of the service and its commands: this data dir, its SQLite file."""
-    env = {
-        name: value
-        for name, value in os.environ.items()
-        if not name.startswith("SCANHD_") and name != "PROMETHEUS_MULTIPROC_DIR"
-    }
-    env.update(SCANHD_DATA_DIR=str(data_dir), HF_HUB_OFFLINE="1", TRANSFORMERS_OFFLINE="1")
-    return env
-
-
-def _children(pid: int) -> list[int]:
-    children = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / "stat").read_text()
-        except OSError:
-            continue
-        # pid (comm) state ppid ...; comm may hold spaces, so split after its closing paren
-        if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-            children.append(int(entry.name))
-    return children
-
-
-def cpu_seconds(pids: Sequence[int]) -> float:
-    """User plus system CPU time the processes have used so far."""
-    total = 0
-    for pid in pids:
-        with contextlib.suppress(OSError):
-            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-            total += int(fields[11]) + int(fields[12])  # utime, stime (fields 14 and 15)
-    return total / os.sysconf("SC_CLK_TCK")
-
-
-def rss_bytes(pid: int) -> int:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) * 1024
-    raise RuntimeError(f"no VmRSS for process {pid}")
-
-
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind((HOST, 0))
-        port: int = probe.getsockname()[1]
-        return port
-
-
-def scanhd_command() -> str:
-    beside = Path(sys.executable).parent / "scanhd"
-    found = str(beside) if beside.exists() else shutil.which("scanhd")
-    if found is None:
-        raise RuntimeError("the scanhd command is not installed (run make install)")
-    return found
-
-
-def link_shared_data(source: Path, service_dir: Path) -> None:
-    """Let the service's data dir reuse the world and embedding cache under ``source``."""
-    default_world(source)  # generated here on a fresh machine, once
-    (source / "embeddings").mkdir(parents=True, exist_ok=True)
-    for name in ("world", "embeddings"):
-        (service_dir / name).symlink_to((source / name).resolve(), target_is_directory=True)
-
-
-@contextlib.contextmanager
-def running_server(data_dir: Path) -> Iterator[Server]:
-    """Start ``scanhd serve`` on a free port and stop it on the way out, whatever happened."""
-    port = free_port()
-    log = (data_dir / "service.log").open("w")
-    launched = time.perf_counter()
-    process = subprocess.Popen(
-        [scanhd_command(), "serve", "--workers", str(WORKERS), "--port", str(port), "--quiet"],
-        env=service_env(data_dir),
-        stdout=subprocess.PIPE,
-        stderr=log,
-        text=True,
-        start_new_session=True,
-    )
-    server = Server(process, data_dir, port, log)
-    try:
-        server.admin_key = _read_admin_key(process)
-        server.prepared_s = time.perf_counter() - launched
-        _wait_until_ready(server, launched + START_TIMEOUT_S)
-        server.ready_s = time.perf_counter() - launched
-        server.cell_key = create_key(server, "cell")
-        yield server
-    finally:
-        _stop(process)
-        log.close()
-
-
-def _read_admin_key(process: subprocess.Popen[str]) -> str:
-    assert process.stdout is not None
-    found: list[str] = []
-
-    def read() -> None:
-        assert process.stdout is not None
-        for line in process.stdout:  # drained to the end so the pipe never fills
-            match = ADMIN_KEY.search(line)
-            if match and not found:
-                found.append(match.group(1))
-
-    reader = threading.Thread(target=read, name="server-stdout", daemon=True)
-    reader.start()
-    deadline = time.monotonic() + START_TIMEOUT_S
-    while not found:
-        if process.poll() is not None:
-            raise RuntimeError(f"scanhd serve exited with status {process.returncode}")
-        if time.monotonic() > deadline:
-            raise RuntimeError("scanhd serve printed no admin key")
-        time.sleep(0.05)
-    return found[0]
-
-
-def _wait_until_ready(server: Server, deadline: float) -> None:
-    """Every worker logged its startup and ``/readyz`` says ready."""
-    log_path = server.data_dir / "service.log"
-    while time.perf_counter() < deadline:
-        if server.process.poll() is not None:
-            raise RuntimeError(f"scanhd serve exited, see {log_path}")
-        started = log_path.read_text().count("Application startup complete")
-        if started >= WORKERS and _get(server, "/readyz")[0] == 200:
-            return
-        time.sleep(0.1)
-    raise RuntimeError(f"the service was not ready in time, see {log_path}")
-
-
-def create_key(server: Server, role: str) -> str:
-    """A new key of ``role``, made with ``scanhd keys create`` on the server's database."""
-    done = subprocess.run(
-        [scanhd_command(), "keys", "create", "--role", role, "--name", f"bench-{role}"],
-        env=server.env(),
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=120,
-    )
-    return done.stdout.split()[0]
-
-
-def _stop(process: subprocess.Popen[str]) -> None:
-    if process.poll() is None:
-        process.send_signal(signal.SIGTERM)  # the supervisor stops its workers
-        try:
-            process.wait(timeout=STOP_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            os.killpg(process.pid, signal.SIGKILL)  # the group started with this server
-            process.wait(timeout=STOP_TIMEOUT_S)
-    with contextlib.suppress(ProcessLookupError):
-        os.killpg(process.pid, signal.SIGKILL)  # a worker left behind by a crashed supervisor
-
-
-def _get(server: Server, path: str) -> tuple[int, bytes]:
-    connection = server.connection()
-    try:
-        connection.request("GET", path)
-        response = connection.getresponse()
-        return response.status, response.read()
-    except OSError:
-        return 0, b""
-    finally:
-        connection.close()
-
-
-def _post_json(server: Server, path: str, key: str) -> tuple[int, dict[str, Any]]:
-    connection = server.connection()
-    try:
-        connection.request("POST", path, headers={"X-API-Key": key})
-        response = connection.getresponse()
-        return response.status, json.loads(response.read())
-    finally:
-        connection.close()
 
 
 def request_bodies(world: Path, count: int) -> list[Body]:
@@ -476,50 +263,8 @@ def bench_first_start(server: Server) -> None:
     row("until every worker is ready", server.ready_s, "s")
 
 
-def bench_latency(server: Server, bodies: Sequence[Body], scale: float) -> Summary:
-    """Latency and throughput at concurrency 1, 8 and 32; returns the concurrency-1 phase."""
-    load(server, bodies, concurrency=8, count=max(40, int(200 * scale)), time_limit_s=60)
-    single = load(server, bodies, concurrency=1, count=max(30, int(400 * scale)), time_limit_s=60)
-    eight = load(server, bodies, concurrency=8, count=max(80, int(1200 * scale)), time_limit_s=45)
-    many = load(server, bodies, concurrency=32, count=max(160, int(1200 * scale)), time_limit_s=60)
-    section("service: POST /v1/recommend, multipart 640x480 JPEG, repeating instructions")
-    p50, p95, p99 = single.latency_ms(50, 95, 99)
-    row("concurrency 1: p50 latency", p50, "ms", at_most(25))
-    row("concurrency 1: p95 latency", p95, "ms")
-    row("concurrency 1: p99 latency", p99, "ms")
-    row("concurrency 8: throughput", eight.throughput, "req/s", at_least(100))
-    p50, p99 = eight.latency_ms(50, 99)
-    row("concurrency 8: p50 latency", p50, "ms")
-    row("concurrency 8: p99 latency", p99, "ms")
-    row("concurrency 32: p99 latency", many.latency_ms(99)[0], "ms")
-    row("concurrency 32: throughput", many.throughput, "req/s")
-    n8 = max(1, len(eight.results))
-    row("server CPU per request (both workers, concurrency 8)", _cpu_ms(eight), "ms")
-    row("load generator CPU per request (concurrency 8)", 1e3 * eight.client_cpu_s / n8, "ms")
-    row("throughput the server CPU allows on 2 free cores", 2e3 / _cpu_ms(eight), "req/s")
-    for name, phase in (("1", single), ("8", eight), ("32", many)):
-        note = phase.statuses
-        row(f"concurrency {name}: failed requests", phase.failures, "requests", at_most(0), note)
-    return single
-
-
 def _cpu_ms(summary: Summary) -> float:
     return 1e3 * summary.server_cpu_s / max(1, len(summary.results))
-
-
-def bench_stages(single: Summary) -> None:
-    """Where the server's time goes, from the ``Server-Timing`` header at concurrency 1."""
-    answered = [result for result in single.results if result.status == 200]
-    totals = {stage: sum(result.timings.get(stage, 0.0) for result in answered) for stage in STAGES}
-    client_ms = 1e3 * sum(result.seconds for result in answered)
-    staged_ms = sum(totals.values())
-    section("service: share of the staged server time (Server-Timing, concurrency 1)")
-    for stage in STAGES:
-        share = 100 * totals[stage] / staged_ms if staged_ms else 0.0
-        note = f"{totals[stage] / max(1, len(answered)):.2f} ms per request"
-        row(f"{stage}", share, "%", note=note)
-    outside = 100 * (client_ms - staged_ms) / client_ms if client_ms else 0.0
-    row("client latency outside the stages (HTTP, form, key)", outside, "%")
 
 
 def worker_rss(server: Server) -> dict[int, int]:
@@ -572,7 +317,7 @@ def register_variant(server: Server, source: Path, active: str) -> str:
 
 
 def bench_activation(server: Server, bodies: Sequence[Body], source: Path) -> None:
-    status, ready = _get(server, "/readyz")
+    status, ready = get(server, "/readyz")
     old = str(json.loads(ready)["model_version"])
     started = time.perf_counter()
     new = register_variant(server, source, old)
@@ -582,7 +327,7 @@ def bench_activation(server: Server, bodies: Sequence[Body], source: Path) -> No
         try:
             time.sleep(2.0)
             sent = time.perf_counter()
-            status, answer = _post_json(server, f"/v1/models/{new}/activate", server.admin_key)
+            status, answer = post_json(server, f"/v1/models/{new}/activate", server.admin_key)
             activated = time.perf_counter()
             if status != 200:
                 raise RuntimeError(f"activating {new} answered {status}: {answer}")
@@ -630,7 +375,7 @@ def main() -> None:
     )
     parser.add_argument("--soak", type=int, default=10_000, help="requests in the soak")
     parser.add_argument(
-        "--scale", type=float, default=1.0, help="multiplies the other phases' request counts"
+        "--phase-seconds", type=float, default=20.0, help="length of each speed phase"
     )
     arguments = parser.parse_args()
     source = arguments.data_dir
@@ -640,8 +385,16 @@ def main() -> None:
         bodies = request_bodies(default_world(source), 8)
         with running_server(service_dir) as server:
             bench_first_start(server)
-            single = bench_latency(server, bodies, arguments.scale)
-            bench_stages(single)
+            bench_cell_path(
+                f"http://{HOST}:{server.port}",
+                server.port,
+                server.cell_key,
+                free_port(),
+                WORKERS,
+                default_world(source),
+                service_dir,
+                arguments.phase_seconds,
+            )
             bench_soak(server, bodies, arguments.soak, time_limit_s=SOAK_LIMIT_S)
             bench_activation(server, bodies, source)
             reviewer = create_key(server, "reviewer")
