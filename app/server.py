@@ -15,12 +15,19 @@ weights and the model.
 from __future__ import annotations
 
 import argparse
+import logging
 import multiprocessing
+import socket
+import sys
 from collections.abc import Sequence
 from typing import Any
 
 import uvicorn
 import uvicorn._subprocess
+from uvicorn.config import STARTUP_FAILURE
+from uvicorn.supervisors.multiprocess import Multiprocess, Process
+
+logger = logging.getLogger("uvicorn.error")
 
 APPLICATION = "app.main:create_app"
 
@@ -44,19 +51,89 @@ LOG_CONFIG: dict[str, Any] = {
 }
 
 
+def worker_socket(config: uvicorn.Config) -> socket.socket:
+    """A socket bound to the server's address with ``SO_REUSEPORT`` and not yet listening: the
+    worker it is handed to listens on it once its application has started, which puts it in
+    the kernel's group of listeners on that port only when it can serve."""
+    family = socket.AF_INET6 if ":" in config.host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+    try:
+        sock.bind((config.host, config.port))
+    except OSError as error:
+        sock.close()
+        logger.error(error)
+        sys.exit(STARTUP_FAILURE)
+    sock.set_inheritable(True)
+    return sock
+
+
+class ReusePortSupervisor(Multiprocess):
+    """uvicorn's supervisor with one listening socket per worker instead of one shared by all.
+
+    Workers sharing one socket all wake for each new connection and the one whose event loop
+    is least busy takes it, so a busy worker keeps taking keep-alive connections while the other
+    idles (7 of 8 went to one worker). With a socket each, the kernel spreads connections over
+    the workers by the connection's address. A dead worker's socket is closed here, so new
+    connections go to the live workers until its replacement listens on a fresh one.
+    """
+
+    def __init__(self, config: uvicorn.Config) -> None:
+        super().__init__(config, sockets=[])
+        self.worker_sockets: list[socket.socket] = []
+
+    def start_worker(self, slot: int) -> Process:
+        """Start a worker on a fresh socket for ``slot`` (an index into ``self.processes``)."""
+        sock = worker_socket(self.config)
+        if slot < len(self.worker_sockets):
+            self.worker_sockets[slot].close()
+            self.worker_sockets[slot] = sock
+        else:
+            self.worker_sockets.append(sock)
+        process = Process(self.config, [sock])
+        process.start()
+        return process
+
+    def init_processes(self) -> None:
+        self.processes = [self.start_worker(slot) for slot in range(self.processes_num)]
+        logger.info("Uvicorn running on http://%s:%d", self.config.host, self.config.port)
+
+    def keep_subprocess_alive(self) -> None:
+        # uvicorn's own loop, except that a replacement gets its slot's fresh socket.
+        if self.should_exit.is_set():
+            return
+        for slot, process in enumerate(self.processes):
+            if process.is_alive(timeout=self.config.timeout_worker_healthcheck):
+                continue
+            process.kill()
+            process.join()
+            if process.exitcode == STARTUP_FAILURE:
+                logger.error(f"Child process [{process.pid}] failed to start, stopping the parent.")
+                self.should_exit.set()
+                return
+            if self.should_exit.is_set():
+                return
+            logger.info(f"Child process [{process.pid}] died")
+            self.processes[slot] = self.start_worker(slot)
+
+    def restart_all(self) -> None:
+        logger.warning("Restarting workers on SIGHUP is not supported; stop and start the server.")
+
+    def handle_ttin(self) -> None:
+        logger.warning("Adding a worker on SIGTTIN is not supported; restart with --workers.")
+
+    def handle_ttou(self) -> None:
+        logger.warning("Removing a worker on SIGTTOU is not supported; restart with --workers.")
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m app.server", description=__doc__)
     parser.add_argument("--host", required=True)
     parser.add_argument("--port", type=int, required=True)
     parser.add_argument("--workers", type=int, required=True)
     arguments = parser.parse_args(argv)
-    if arguments.workers > 1:
-        # uvicorn 0.54 takes its workers' start method from this module attribute (it has no
-        # option for it); the version is pinned in pyproject.toml.
-        forkserver = multiprocessing.get_context("forkserver")
-        forkserver.set_forkserver_preload(list(WORKER_MODULES))
-        uvicorn._subprocess.spawn = forkserver  # type: ignore[assignment]
-    uvicorn.run(
+    config = uvicorn.Config(
         APPLICATION,
         factory=True,
         host=arguments.host,
@@ -66,6 +143,15 @@ def main(argv: Sequence[str] | None = None) -> None:
         log_config=LOG_CONFIG,
         timeout_worker_healthcheck=WORKER_HEALTHCHECK_S,
     )
+    if arguments.workers == 1:
+        uvicorn.Server(config).run()
+        return
+    # uvicorn 0.54 takes its workers' start method from this module attribute (it has no
+    # option for it); the version is pinned in pyproject.toml.
+    forkserver = multiprocessing.get_context("forkserver")
+    forkserver.set_forkserver_preload(list(WORKER_MODULES))
+    uvicorn._subprocess.spawn = forkserver  # type: ignore[assignment]
+    ReusePortSupervisor(config).run()
 
 
 if __name__ == "__main__":

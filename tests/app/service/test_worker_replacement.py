@@ -51,23 +51,43 @@ def _socket_inode(local_port: int, remote_port: int) -> str:
     raise AssertionError(f"no socket from port {local_port} to port {remote_port}")
 
 
+def _listening_inodes(port: int) -> set[str]:
+    """The inodes of the TCP sockets listening on ``port``."""
+    inodes = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            fields = line.split()
+            listening = fields[3] == "0A"
+            if listening and int(fields[1].rsplit(":", 1)[1], 16) == port:
+                inodes.add(fields[9])
+    return inodes
+
+
 def _pids() -> list[int]:
     return [int(name) for name in os.listdir("/proc") if name.isdigit()]
 
 
-def _holder(inode: str) -> int:
-    """The process other than this one with the socket ``inode`` open."""
+def _holders(inode: str) -> set[int]:
+    """The processes other than this one with the socket ``inode`` open."""
     target = f"socket:[{inode}]"
+    holders = set()
     for pid in _pids():
         if pid == os.getpid():
             continue
         try:
             descriptors = os.listdir(f"/proc/{pid}/fd")
             if any(os.readlink(f"/proc/{pid}/fd/{fd}") == target for fd in descriptors):
-                return pid
+                holders.add(pid)
         except OSError:  # the process ended, or is not ours to read
             continue
-    raise AssertionError(f"no process holds socket {inode}")
+    return holders
+
+
+def _holder(inode: str) -> int:
+    """The process other than this one with the socket ``inode`` open."""
+    holders = _holders(inode)
+    assert holders, f"no process holds socket {inode}"
+    return min(holders)
 
 
 def answering_worker(served: ServerProcess, cell_key: str, photo: bytes) -> int | None:
@@ -123,6 +143,38 @@ def replacement_after_kill(
     raise AssertionError(f"worker {victim} was not replaced within {REPLACED_WITHIN_S:g} s")
 
 
+def listening_sockets_by_worker(served: ServerProcess, workers: set[int]) -> dict[int, set[str]]:
+    """For each worker pid, the inodes of the sockets listening on the server's port it holds."""
+    held: dict[int, set[str]] = {pid: set() for pid in workers}
+    for inode in _listening_inodes(served.port):
+        for pid in _holders(inode) & workers:
+            held[pid].add(inode)
+    return held
+
+
+@pytest.mark.slow
+def test_each_worker_listens_on_a_socket_of_its_own(
+    server: tuple[ServerProcess, str], photo: bytes
+) -> None:
+    """With one socket shared by both workers, the worker whose event loop was least busy took
+    most new connections (7 of 8); with a socket each the kernel spreads them."""
+    served, cell_key = server
+    workers = workers_before(served, cell_key, photo)
+    held = listening_sockets_by_worker(served, workers)
+    assert all(len(inodes) == 1 for inodes in held.values()), held
+    first, second = held.values()
+    assert first != second, f"both workers listen on socket {first}"
+    connections = [served.socket() for _ in range(16)]
+    try:
+        time.sleep(0.5)  # the workers accept them
+        local_ports = [connection.getsockname()[1] for connection in connections]
+        accepted_by = {_holder(_socket_inode(served.port, port)) for port in local_ports}
+    finally:
+        for connection in connections:
+            connection.close()
+    assert accepted_by == workers
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("stop_first", [False, True], ids=["killed", "killed_during_ping"])
 def test_a_killed_worker_is_replaced_by_one_that_serves(
@@ -133,3 +185,6 @@ def test_a_killed_worker_is_replaced_by_one_that_serves(
     print(f"worker {victim} replaced by {pid}: answering {seconds:.1f} s after the kill")
     messages = [str(line.get("message")) for line in served.log_lines()]
     assert f"Child process [{victim}] died" in messages
+    # The dead worker's socket is closed, and the replacement listens on one of its own.
+    assert len(_listening_inodes(served.port)) == 2
+    assert all(listening_sockets_by_worker(served, {pid}).values())
