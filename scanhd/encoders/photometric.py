@@ -174,7 +174,7 @@ class PhotometricDescriptor:
     def describe(self, image: Image.Image) -> FloatArray:
         """One photo of any size -> ``(dim,)`` float32."""
         rgb = _downscale(image)
-        smooth_rgb = np.stack([_box_mean(plane, 1) for plane in rgb])
+        smooth_rgb = _box_mean(rgb, 1)
         luma = _luma(rgb)
         smooth_luma = _luma(smooth_rgb)
         # A noise floor relative to the photo's own level keeps the log of black pixels from
@@ -254,6 +254,7 @@ RING_MASK = _ring_mask()
 RING_INDEX = np.flatnonzero(RING_MASK)[::2]
 BASIS = _quadratic_basis()
 RING_BASIS = BASIS[RING_INDEX]
+RING_NORMAL = RING_BASIS.T @ RING_BASIS
 CENTRE_MASK = _centre_mask()
 
 
@@ -266,10 +267,12 @@ def _illumination(log_luma: F64) -> tuple[F64, BoolArray]:
     """
     ring_values = log_luma.reshape(-1)[RING_INDEX]
     use = np.ones(RING_INDEX.size, dtype=bool)
-    for _ in range(2):
-        basis = RING_BASIS[use]
-        # Normal equations: six unknowns, so a 6x6 solve instead of a least-squares SVD.
-        coefficients = np.linalg.solve(basis.T @ basis, basis.T @ ring_values[use])
+    for refit in (False, True):
+        # Normal equations: six unknowns, so a 6x6 solve instead of a least-squares SVD. The
+        # first fit takes every ring pixel, whose normal matrix is fixed.
+        basis = RING_BASIS[use] if refit else RING_BASIS
+        normal = basis.T @ basis if refit else RING_NORMAL
+        coefficients = np.linalg.solve(normal, basis.T @ ring_values[use])
         residual = np.abs(ring_values - RING_BASIS @ coefficients)
         spread = 1.4826 * float(_quantiles(residual[use], (0.5,))[0])
         use = residual <= max(2.5 * spread, 0.05)
@@ -312,17 +315,19 @@ def _interior(foreground: BoolArray) -> BoolArray:
 
 
 def _box_mean(values: F64, radius: int) -> F64:
-    """``(H, W)`` -> mean over each ``(2 radius + 1)`` square window, edges reflected."""
+    """``(..., H, W)`` -> mean over each ``(2 radius + 1)`` square window of each ``(H, W)``
+    plane, edges reflected (all planes in one pass: padding is most of the cost)."""
     size = 2 * radius + 1
-    padded = np.pad(values, radius, mode="reflect")
-    height, width = values.shape
+    leading = [(0, 0)] * (values.ndim - 2)
+    padded = np.pad(values, [*leading, (radius, radius), (radius, radius)], mode="reflect")
+    height, width = values.shape[-2:]
     # Separable and in place: shifted rows summed, then shifted columns of that.
-    rows = padded[:height].copy()
+    rows = padded[..., :height, :].copy()
     for shift in range(1, size):
-        rows += padded[shift : shift + height]
-    total = rows[:, :width].copy()
+        rows += padded[..., shift : shift + height, :]
+    total = rows[..., :width].copy()
     for shift in range(1, size):
-        total += rows[:, shift : shift + width]
+        total += rows[..., shift : shift + width]
     total /= size * size
     return total
 
@@ -422,13 +427,17 @@ def _structure(reflectance: F64, foreground: BoolArray) -> tuple[F64, F64]:
     run across it, inner ones any way).
     """
     dy, dx = (np.asarray(part, dtype=np.float64) for part in np.gradient(reflectance))
-    magnitude = np.hypot(dx, dy)
+    # np.hypot guards against overflow that gradients of log values never reach, at ten times
+    # the cost of the square root.
+    magnitude = np.sqrt(dx * dx + dy * dy)
     mean_magnitude = float(magnitude.mean()) + 1e-6
     rows, cols = np.nonzero(foreground)
     centre_y, centre_x = (rows.mean(), cols.mean()) if len(rows) else (HEIGHT / 2, WIDTH / 2)
     radius = np.sqrt(max(len(rows), 1) / np.pi)
     offset_y, offset_x = _ROWS - centre_y, _COLS - centre_x
-    ring = np.searchsorted(np.asarray(RINGS), np.hypot(offset_y, offset_x) / radius)
+    ring = np.searchsorted(
+        np.asarray(RINGS), np.sqrt(offset_y * offset_y + offset_x * offset_x) / radius
+    )
     # Edges, not the noise of flat areas, set the directions: only pixels above the mean
     # gradient vote, weighted by squared magnitude. Directions are taken modulo 180 degrees:
     # an edge is the same edge whichever side is brighter.

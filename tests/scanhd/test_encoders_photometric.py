@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from scanhd.encoders import photometric
 from scanhd.encoders.photometric import FEATURE_NAMES, PhotometricDescriptor
 
 HEIGHT, WIDTH = 480, 640
@@ -194,6 +195,15 @@ def test_describes_a_640x480_photo_in_a_few_milliseconds() -> None:
         timings.append(time.perf_counter() - start)
     # Budget 5 ms; the bound leaves room for a loaded CI machine.
     assert float(np.median(timings)) < 0.025
+
+
+def test_box_mean_of_stacked_planes_is_the_box_mean_of_each_plane() -> None:
+    """The colour planes are smoothed in one call; no plane may bleed into its neighbours."""
+    planes = np.random.default_rng(0).random((3, 12, 16))
+    stacked = photometric._box_mean(planes, 1)
+    assert stacked.shape == planes.shape
+    for plane, smoothed in zip(planes, stacked, strict=True):
+        np.testing.assert_array_equal(smoothed, photometric._box_mean(plane, 1))
 
 
 def _striped_part(angle: float, striped: bool, shift: tuple[int, int] = (0, 0)) -> Image.Image:
