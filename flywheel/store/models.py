@@ -227,7 +227,7 @@ class ReviewItem(Base):
     # A live recommendation flagged for review has no sample until a reviewer labels it.
     sample_id: Mapped[str | None] = mapped_column(ForeignKey("samples.id"), index=True)
     recommendation_id: Mapped[str | None] = mapped_column(
-        ForeignKey("recommendations.id"), default=None
+        ForeignKey("recommendations.id"), default=None, index=True
     )
     source: Mapped[str] = mapped_column(String(20))
     priority: Mapped[int] = mapped_column(Integer, index=True)

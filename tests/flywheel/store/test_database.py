@@ -4,7 +4,7 @@ from pathlib import Path
 import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
-from sqlalchemy import text
+from sqlalchemy import inspect, text
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -65,6 +65,17 @@ def test_the_models_agree_with_the_migrated_schema(backend: str) -> None:
     finally:
         engine.dispose()
     assert differences == []
+
+
+def test_review_items_are_found_by_their_recommendation_through_an_index(backend: str) -> None:
+    """Every stored answer looks up the open item of its recommendation; without an index that
+    is a scan of the whole queue, which only grows."""
+    engine = make_engine(backend)
+    try:
+        indexes = inspect(engine).get_indexes("review_items")
+    finally:
+        engine.dispose()
+    assert ["recommendation_id"] in [index["column_names"] for index in indexes]
 
 
 def test_an_unreachable_database_is_not_ready() -> None:
