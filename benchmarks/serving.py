@@ -223,9 +223,11 @@ def create_key(server: Server, role: str) -> str:
         env=server.env(),
         capture_output=True,
         text=True,
-        check=True,
+        check=False,
         timeout=120,
     )
+    if done.returncode != 0:
+        raise RuntimeError(f"scanhd keys create failed ({done.returncode}): {done.stderr}")
     return done.stdout.split()[0]
 
 
