@@ -40,25 +40,23 @@ class PhotoStore:
         path = self.path_of(sha256, media_type)
         if not path.exists():
             self._write(path, data)
-        if session.get(Photo, sha256) is None:
-            row = {
-                "sha256": sha256,
-                "media_type": media_type,
-                "size_bytes": len(data),
-                "width": header.width,
-                "height": header.height,
-                "created_at": utc_now(),
-            }
-            # The same photo may arrive from two cells at once: the second insert is a no-op
-            # instead of a key violation that would fail its request.
-            insert = (
-                postgresql.insert
-                if session.get_bind().dialect.name == "postgresql"
-                else sqlite.insert
-            )
-            session.execute(
-                insert(Photo).values(**row).on_conflict_do_nothing(index_elements=["sha256"])
-            )
+        row = {
+            "sha256": sha256,
+            "media_type": media_type,
+            "size_bytes": len(data),
+            "width": header.width,
+            "height": header.height,
+            "created_at": utc_now(),
+        }
+        # One statement whether or not the photo is known (a cell's photos almost never are):
+        # a photo stored before, or arriving from two cells at once, makes the insert a no-op
+        # instead of a key violation that would fail its request.
+        insert = (
+            postgresql.insert if session.get_bind().dialect.name == "postgresql" else sqlite.insert
+        )
+        session.execute(
+            insert(Photo).values(**row).on_conflict_do_nothing(index_elements=["sha256"])
+        )
         return sha256
 
     def _write(self, path: Path, data: bytes) -> None:

@@ -2,7 +2,7 @@ import hashlib
 from pathlib import Path
 
 import pytest
-from sqlalchemy import func, select
+from sqlalchemy import event, func, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from flywheel.errors import NotFoundError
@@ -40,6 +40,31 @@ def test_the_same_photo_is_kept_once(sessions: sessionmaker[Session], tmp_path: 
         assert session.scalar(select(func.count()).select_from(Photo)) == 1
     files = [path for path in (tmp_path / "photos").rglob("*") if path.is_file()]
     assert len(files) == 1
+
+
+def test_storing_a_photo_takes_one_statement_new_or_known(
+    sessions: sessionmaker[Session], tmp_path: Path
+) -> None:
+    """Every answer stores its photo inside the request's transaction: a lookup before the
+    insert was a second round trip for a photo that is almost always new."""
+    store = PhotoStore(tmp_path / "photos")
+    data = encoded("PNG")
+    statements: list[str] = []
+
+    def record(_connection: object, _cursor: object, statement: str, *_: object) -> None:
+        statements.append(statement)
+
+    with transaction(sessions) as session:
+        engine = session.get_bind()
+        event.listen(engine, "before_cursor_execute", record)
+        try:
+            store.put(session, data)
+            store.put(session, data)
+        finally:
+            event.remove(engine, "before_cursor_execute", record)
+    assert [statement.split()[0] for statement in statements] == ["INSERT", "INSERT"]
+    with sessions() as session:
+        assert session.scalar(select(func.count()).select_from(Photo)) == 1
 
 
 def test_reading_an_unknown_photo_is_not_found(
