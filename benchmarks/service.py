@@ -3,19 +3,17 @@
 Run with ``make bench`` (after the core benchmark). The service runs as a subprocess on a free
 loopback port with its own temporary data directory and SQLite database; the default world
 and the embedding cache are linked in from ``--data-dir`` (the core benchmark's, ``var``), so
-nothing is generated twice. The load generator is a pool of threads, each with one keep-alive
-``http.client`` connection, sending multipart ``POST /v1/recommend`` requests with real
-640x480 JPEGs of the default world and a small set of instructions that repeat. Every load is
-bounded in requests and in time. Printed beside their targets:
+nothing is generated twice. Printed beside their targets:
 
 - first start (migrate, train the default model from cached embeddings, start the workers);
-- latency at concurrency 1 (p50 target <= 25 ms), throughput at concurrency 8 (target >= 100
-  requests/s), p99 at concurrency 32;
-- the share of server time in decode, encode, inference and storage (``Server-Timing``);
-- resident memory per worker (target <= 1.5 GB) before and after a 10,000-request soak (flat
-  within 10%);
-- activating a second model version while the load runs: no failed request, and every worker
-  answers with the new version within 5 s.
+- the path a cell takes (:mod:`benchmarks.cell_path`): the service against a bare FastAPI
+  endpoint taking the same upload on the same workers, at concurrency 1, 8 and 32, with the
+  ratio, the shed share and the CPU per answer;
+- activating a second model version while a threaded keep-alive load runs: no failed request,
+  and every worker answers with the new version within 5 s;
+- a reviewer's correction through the API until the retrained model answers with it.
+
+The soak (memory per worker, every stored row accounted for) is :mod:`benchmarks.soak`.
 """
 
 from __future__ import annotations
@@ -39,7 +37,6 @@ from benchmarks.cell_path import bench_cell_path, cpu_seconds
 from benchmarks.figures import at_least, at_most, percentiles_ms, row, section
 from benchmarks.flywheel import bench_correction
 from benchmarks.serving import (
-    GIB,
     HOST,
     WORKERS,
     Server,
@@ -48,7 +45,6 @@ from benchmarks.serving import (
     get,
     link_shared_data,
     post_json,
-    rss_bytes,
     running_server,
 )
 from flywheel.models import train_model
@@ -60,9 +56,6 @@ from scanhd.encoders.cache import EmbeddingCache
 from scanhd.encoders.lite import LiteEncoder
 from scanhd.profile import load_profile
 from scanhd.training import TrainingConfig
-
-SOAK_LIMIT_S = 360.0
-"""The soak stops here even if not all its requests were sent (a busy machine)."""
 
 
 @dataclass(frozen=True)
@@ -157,12 +150,10 @@ class Load:
         self.wall_s = time.perf_counter() - self.started
         return self
 
-    def wait(self, every_s: float = 0.5, tick: Callable[[], None] | None = None) -> Load:
-        """Until the load ends by itself, calling ``tick`` every ``every_s`` seconds."""
+    def wait(self, every_s: float = 0.5) -> Load:
+        """Until the load ends by itself, checking every ``every_s`` seconds."""
         while self.running():
             time.sleep(every_s)
-            if tick is not None:
-                tick()
         return self.join()
 
     def _run(self) -> None:
@@ -249,54 +240,10 @@ def measured(server: Server) -> Iterator[Callable[[Load], Summary]]:
     yield summarise
 
 
-def load(
-    server: Server, bodies: Sequence[Body], concurrency: int, count: int, time_limit_s: float
-) -> Summary:
-    with measured(server) as summarise:
-        run = Load(server, bodies, concurrency=concurrency, count=count, time_limit_s=time_limit_s)
-        return summarise(run.wait())
-
-
 def bench_first_start(server: Server) -> None:
     section(f"service: first start ({WORKERS} workers, lite encoder, cached world embeddings)")
     row("migrate, train and register the default model", server.prepared_s, "s")
     row("until every worker is ready", server.ready_s, "s")
-
-
-def _cpu_ms(summary: Summary) -> float:
-    return 1e3 * summary.server_cpu_s / max(1, len(summary.results))
-
-
-def worker_rss(server: Server) -> dict[int, int]:
-    return {pid: rss_bytes(pid) for pid in server.worker_pids()}
-
-
-def bench_soak(server: Server, bodies: Sequence[Body], count: int, time_limit_s: float) -> None:
-    before = worker_rss(server)
-    peak = dict(before)
-
-    def sample() -> None:
-        for pid, rss in worker_rss(server).items():
-            peak[pid] = max(peak.get(pid, 0), rss)
-
-    with measured(server) as summarise:
-        run = Load(server, bodies, concurrency=8, count=count, time_limit_s=time_limit_s)
-        soak = summarise(run.wait(every_s=2.0, tick=sample))
-    after = worker_rss(server)
-    section(f"service: soak of {len(soak.results)} requests at concurrency 8")
-    row("throughput over the soak", soak.throughput, "req/s", at_least(100))
-    row("p99 latency over the soak", soak.latency_ms(99)[0], "ms")
-    row("server CPU per request", _cpu_ms(soak), "ms")
-    row("failed requests", soak.failures, "requests", at_most(0), soak.statuses)
-    for pid in sorted(before):
-        if pid not in after:
-            row(f"worker {pid} restarted during the soak", 1, "", at_most(0))
-            continue
-        row(f"worker {pid}: resident memory before", before[pid] / GIB, "GB", at_most(1.5))
-        row(f"worker {pid}: resident memory after", after[pid] / GIB, "GB", at_most(1.5))
-        row(f"worker {pid}: peak during the soak", peak[pid] / GIB, "GB", at_most(1.5))
-        growth = 100 * (after[pid] - before[pid]) / before[pid]
-        row(f"worker {pid}: growth over the soak", growth, "%", at_most(10))
 
 
 def register_variant(server: Server, source: Path, active: str) -> str:
@@ -373,7 +320,6 @@ def main() -> None:
     parser.add_argument(
         "--data-dir", type=Path, default=Path("var"), help="the world and embeddings to reuse"
     )
-    parser.add_argument("--soak", type=int, default=10_000, help="requests in the soak")
     parser.add_argument(
         "--phase-seconds", type=float, default=20.0, help="length of each speed phase"
     )
@@ -395,7 +341,6 @@ def main() -> None:
                 service_dir,
                 arguments.phase_seconds,
             )
-            bench_soak(server, bodies, arguments.soak, time_limit_s=SOAK_LIMIT_S)
             bench_activation(server, bodies, source)
             reviewer = create_key(server, "reviewer")
             bench_correction(server, server.cell_key, reviewer, server.admin_key)

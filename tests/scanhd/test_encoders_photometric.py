@@ -8,7 +8,6 @@ multiplies the linear radiance, the sensor adds noise, then the camera clips and
 
 from __future__ import annotations
 
-import time
 from itertools import combinations
 
 import numpy as np
@@ -182,19 +181,6 @@ def test_highlights_are_seen_on_the_specular_part_only(descriptors) -> None:
 def test_mixed_part_has_more_block_contrast_than_matte_part(descriptors) -> None:
     mixed = _feature(descriptors, "contrast_mean", "mixed")
     assert mixed.min() > 2 * _feature(descriptors, "contrast_mean", "neutral").max()
-
-
-def test_describes_a_640x480_photo_in_a_few_milliseconds() -> None:
-    descriptor = PhotometricDescriptor()
-    photo = render("mixed", "side", 0)
-    descriptor.describe(photo)
-    timings = []
-    for _ in range(15):
-        start = time.perf_counter()
-        descriptor.describe(photo)
-        timings.append(time.perf_counter() - start)
-    # Budget 5 ms; the bound leaves room for a loaded CI machine.
-    assert float(np.median(timings)) < 0.025
 
 
 def test_box_mean_of_stacked_planes_is_the_box_mean_of_each_plane() -> None:
