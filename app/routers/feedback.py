@@ -5,6 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter
 from fastapi.concurrency import run_in_threadpool
 from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
 
 from app.deps import CellCaller, StateDep
 from app.routers.public import feedback_public
@@ -15,6 +16,7 @@ from flywheel.intake import intake_feedback
 from flywheel.store import samples
 from flywheel.store.database import transaction
 from flywheel.store.keys import Caller
+from flywheel.store.models import Feedback
 from flywheel.store.records import FeedbackInput, record_feedback
 
 router = APIRouter(prefix="/v1/feedback", tags=["feedback"])
@@ -45,16 +47,20 @@ def _record(state: ServiceState, body: FeedbackCreate, caller: Caller) -> Feedba
         note=body.note,
         client_feedback_id=body.client_feedback_id,
     )
+
+    def stored(session: Session) -> tuple[Feedback, bool]:
+        return record_feedback(
+            session,
+            state.profile,
+            feedback,
+            key_id=caller.key_id,
+            actor=caller.name,
+            of_key=caller.recommendations_of,
+        )
+
     try:
         with transaction(state.sessions) as session:
-            row, new = record_feedback(
-                session,
-                state.profile,
-                feedback,
-                key_id=caller.key_id,
-                actor=caller.name,
-                of_key=caller.recommendations_of,
-            )
+            row, new = stored(session)
             if new:
                 sample = samples.get_sample(session, row.sample_id)
                 intake_feedback(
@@ -71,12 +77,4 @@ def _record(state: ServiceState, body: FeedbackCreate, caller: Caller) -> Feedba
     except IntegrityError:
         # The same client_feedback_id raced in concurrently: answer with the stored one.
         with transaction(state.sessions) as session:
-            row, _ = record_feedback(
-                session,
-                state.profile,
-                feedback,
-                key_id=caller.key_id,
-                actor=caller.name,
-                of_key=caller.recommendations_of,
-            )
-            return feedback_public(row)
+            return feedback_public(stored(session)[0])
