@@ -25,8 +25,8 @@ from typing import Any
 import httpx
 
 from benchmarks.figures import at_least, at_most, percentiles_ms, row, section
+from benchmarks.serving import HOST, listening_pids
 
-HOST = "127.0.0.1"
 CONCURRENCIES = (1, 8, 32)
 PAIRS = 64
 """Distinct (photo, instruction) pairs of the default world, spread over its manifest."""
@@ -115,25 +115,6 @@ def cpu_seconds(pids: Sequence[int]) -> float:
             fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
             total += int(fields[11]) + int(fields[12])  # utime, stime (fields 14 and 15)
     return total / os.sysconf("SC_CLK_TCK")
-
-
-def listening_pids(port: int) -> list[int]:
-    """The processes holding the listening socket on ``port``: the workers and their parent."""
-    inodes = set()
-    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
-        with contextlib.suppress(OSError):
-            for line in Path(table).read_text().splitlines()[1:]:
-                fields = line.split()
-                if int(fields[1].rsplit(":", 1)[1], 16) == port and fields[3] == "0A":
-                    inodes.add(f"socket:[{fields[9]}]")
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        with contextlib.suppress(OSError):
-            if any(os.readlink(fd) in inodes for fd in (entry / "fd").iterdir()):
-                pids.append(int(entry.name))
-    return sorted(pids)
 
 
 @contextlib.contextmanager

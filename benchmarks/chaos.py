@@ -39,12 +39,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from benchmarks.accounting import account_rows, lost_rows, read_stored
-from benchmarks.cell_path import PAIRS, cell_pairs, cpu_seconds, listening_pids
+from benchmarks.cell_path import PAIRS, cell_pairs, cpu_seconds
 from benchmarks.serving import (
     WORKERS,
     Server,
     get,
     link_shared_data,
+    listening_pids,
     post_json,
     restart,
     running_server,

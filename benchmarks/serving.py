@@ -26,7 +26,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from benchmarks.cell_path import listening_pids
 from flywheel.synth.world import default_world
 
 HOST = "127.0.0.1"
@@ -93,6 +92,25 @@ def service_env(data_dir: Path, settings: Mapping[str, str] | None = None) -> di
     env.update(SCANHD_DATA_DIR=str(data_dir), HF_HUB_OFFLINE="1", TRANSFORMERS_OFFLINE="1")
     env.update(settings or {})
     return env
+
+
+def listening_pids(port: int) -> list[int]:
+    """The processes holding the listening socket on ``port``: the workers and their parent."""
+    inodes = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with contextlib.suppress(OSError):
+            for line in Path(table).read_text().splitlines()[1:]:
+                fields = line.split()
+                if int(fields[1].rsplit(":", 1)[1], 16) == port and fields[3] == "0A":
+                    inodes.add(f"socket:[{fields[9]}]")
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        with contextlib.suppress(OSError):
+            if any(os.readlink(fd) in inodes for fd in (entry / "fd").iterdir()):
+                pids.append(int(entry.name))
+    return sorted(pids)
 
 
 def rss_bytes(pid: int) -> int:

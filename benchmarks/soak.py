@@ -46,28 +46,24 @@ SAMPLE_EVERY_S = 5.0
 
 def soak(server: Server, world: Path, minutes: float, retrain_every_s: float) -> None:
     pairs = cell_pairs(world, PAIRS)
-    numbers = itertools.count()
-    warm = Traffic(
-        server.port,
-        server.cell_key,
-        pairs,
-        concurrency=CONCURRENCY,
-        feedback_every=FEEDBACK_EVERY,
-        numbers=numbers,
-    )
-    warm.start()
+    numbers = itertools.count()  # shared, so no photo of the soak repeats one of the warm-up
+
+    def cell_traffic() -> Traffic:
+        return Traffic(
+            server.port,
+            server.cell_key,
+            pairs,
+            concurrency=CONCURRENCY,
+            feedback_every=FEEDBACK_EVERY,
+            numbers=numbers,
+        )
+
+    warm = cell_traffic().start()
     time.sleep(WARM_UP_S)
     warm_answers = warm.stop()
     before = {pid: rss_bytes(pid) for pid in server.worker_pids()}
     peak = dict(before)
-    traffic = Traffic(
-        server.port,
-        server.cell_key,
-        pairs,
-        concurrency=CONCURRENCY,
-        feedback_every=FEEDBACK_EVERY,
-        numbers=numbers,
-    ).start()
+    traffic = cell_traffic().start()
     started = time.monotonic()
     end = started + 60 * minutes
     retrains: Counter[int] = Counter()
