@@ -11,13 +11,14 @@ from fastapi.concurrency import run_in_threadpool
 from starlette.types import ASGIApp
 from threadpoolctl import threadpool_limits
 
+from app.cors import PhotoCORSMiddleware
 from app.errors import install_error_handlers
 from app.flywheel_runtime import FlywheelRuntime
 from app.limits import BodyLimitMiddleware
 from app.live_reviews import LiveReviewTriage
 from app.load_shedding import LoadSheddingMiddleware
 from app.observability import ObservabilityMiddleware, configure_logging
-from app.outage import OutageLog
+from app.process_state import build_process_state
 from app.recommending import Recommending
 from app.registry import ModelRegistry
 from app.routers import docs, feedback, models, ops, recommend, recommendations, review, samples
@@ -27,11 +28,7 @@ from app.settings import Settings, get_settings
 from app.state import ServiceState
 from app.storable import storable_request
 from flywheel.review.store_checks import StoreChecker
-from flywheel.store.database import ensure_at_head, make_engine, session_factory
-from flywheel.store.photos import PhotoStore
 from scanhd.allocator import return_large_blocks
-from scanhd.encoders import build_encoder
-from scanhd.profile import load_profile
 
 logger = logging.getLogger("scanhd.service")
 
@@ -43,19 +40,16 @@ health checks needs an API key in the `X-API-Key` header."""
 
 def build_state(settings: Settings) -> ServiceState:
     """Connect, check the schema, load the encoder and the active model (if any)."""
-    settings.data_dir.mkdir(parents=True, exist_ok=True)
-    engine = make_engine(settings.resolved_database_url())
-    ensure_at_head(engine)
-    sessions = session_factory(engine)
-    profile = load_profile()
-    encoder = build_encoder(
-        settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
+    base = build_process_state(settings)
+    sessions, encoder, profile, photos, outage = (
+        base.sessions,
+        base.encoder,
+        base.profile,
+        base.photos,
+        base.outage,
     )
-    encoder.encode_texts(["warm up"])  # load the weights now, not on the first request
-    outage = OutageLog(settings.database_outage_summary_seconds)
     registry = ModelRegistry(sessions, encoder.fingerprint(), profile, outage)
     registry.sync()
-    photos = PhotoStore(settings.data_dir / "photos")
     recommending = Recommending(
         sessions,
         registry,
@@ -71,7 +65,7 @@ def build_state(settings: Settings) -> ServiceState:
     )
     return ServiceState(
         settings,
-        engine,
+        base.engine,
         sessions,
         profile,
         encoder,
@@ -144,5 +138,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # Inside the request ids, metrics and log lines (a shed request is counted as a 503), outside
     # everything that reads the body.
     app.add_middleware(LoadSheddingMiddleware, max_inflight=settings.max_inflight)
+    app.add_middleware(PhotoCORSMiddleware, origins=settings.labelstudio_origin_list())
     app.add_middleware(ObservabilityMiddleware)
     return app
