@@ -16,7 +16,7 @@ from sqlalchemy import and_, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from flywheel.errors import ConflictError, NotFoundError
-from flywheel.store.models import ReviewItem, utc_now
+from flywheel.store.models import ReviewItem, Sample, new_id, utc_now
 
 DEFAULT_LEASE = timedelta(minutes=15)
 
@@ -57,9 +57,12 @@ def enqueue(
         existing.priority = max(existing.priority, _priority(source, reasons))
         existing.uncertainty = max(existing.uncertainty, uncertainty)
         return existing
+    item_id = new_id()
     item = ReviewItem(
+        id=item_id,
         sample_id=sample_id,
         recommendation_id=recommendation_id,
+        group_key=_group_key(session, sample_id) or item_id,
         source=source,
         priority=_priority(source, reasons),
         uncertainty=float(uncertainty),
@@ -71,6 +74,12 @@ def enqueue(
     session.add(item)
     session.flush()
     return item
+
+
+def _group_key(session: Session, sample_id: str | None) -> str | None:
+    """The key whose views are reviewed together with this sample, if it has one."""
+    sample = session.get(Sample, sample_id) if sample_id is not None else None
+    return sample.key if sample is not None else None
 
 
 def _priority(source: str, reasons: list[dict[str, Any]]) -> int:

@@ -23,6 +23,7 @@ from sqlalchemy import (
     Text,
     TypeDecorator,
     false,
+    text,
 )
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
@@ -229,6 +230,8 @@ class ReviewItem(Base):
     recommendation_id: Mapped[str | None] = mapped_column(
         ForeignKey("recommendations.id"), default=None, index=True
     )
+    # The views of one key are reviewed together: the sample's key, else the item's own id.
+    group_key: Mapped[str] = mapped_column(String(200), index=True)
     source: Mapped[str] = mapped_column(String(20))
     priority: Mapped[int] = mapped_column(Integer, index=True)
     uncertainty: Mapped[float] = mapped_column(Float)
@@ -276,10 +279,26 @@ class Contribution(Base):
     weights: Mapped[list[Any] | None] = mapped_column(JSON, default=None)
 
 
+PENDING_RETRAIN = "status IN ('queued', 'running')"
+
+
 class RetrainJob(Base):
-    """One retraining run: incremental or full, its candidate and whether it was promoted."""
+    """One retraining run: incremental or full, its candidate and whether it was promoted.
+
+    A job is ``queued`` until ``scanhd worker`` claims it, then ``running``; at most one job is
+    either (a unique index on a constant over those rows), so two replicas enqueueing at once
+    cannot both succeed."""
 
     __tablename__ = "retrain_jobs"
+    __table_args__ = (
+        Index(
+            "ix_retrain_jobs_one_pending",
+            text("(1)"),
+            unique=True,
+            sqlite_where=text(PENDING_RETRAIN),
+            postgresql_where=text(PENDING_RETRAIN),
+        ),
+    )
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
     started_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
@@ -291,6 +310,24 @@ class RetrainJob(Base):
     candidate_version: Mapped[str | None] = mapped_column(String(64), default=None)
     promoted: Mapped[bool] = mapped_column(Boolean, default=False)
     report: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    # The abandoned job (its worker died) that this one runs again.
+    retries: Mapped[str | None] = mapped_column(String(32), default=None)
+
+
+class CheckReference(Base):
+    """A fitted consistency reference of the canonical samples (a pickled
+    :class:`~flywheel.checks.ConsistencyChecker`): ``scanhd worker`` fits and writes it, every
+    web worker loads the newest one and checks new samples against it without fitting."""
+
+    __tablename__ = "check_references"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    fitted_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
+    samples: Mapped[int] = mapped_column(Integer)
+    # The newest sample status event the fit saw; a newer one means the canonical set changed.
+    through_event: Mapped[int] = mapped_column(Integer)
+    sha256: Mapped[str] = mapped_column(String(64))
+    data: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)
 
 
 class Lease(Base):
@@ -301,3 +338,13 @@ class Lease(Base):
     name: Mapped[str] = mapped_column(String(50), primary_key=True)
     holder: Mapped[str | None] = mapped_column(String(100), default=None)
     expires_at: Mapped[datetime | None] = mapped_column(UTCDateTime, default=None)
+
+
+class ServiceSecret(Base):
+    """A random secret generated once and shared by every replica (the photo links' key)."""
+
+    __tablename__ = "service_secrets"
+
+    name: Mapped[str] = mapped_column(String(50), primary_key=True)
+    value: Mapped[bytes] = mapped_column(LargeBinary)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
