@@ -11,13 +11,13 @@ from dataclasses import dataclass
 
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.photo_storage import build_photo_store
 from app.settings import Settings
 from flywheel.importing import import_dataset, training_rows
 from flywheel.models import train_model
 from flywheel.review.store_checks import StoreChecker
 from flywheel.store import keys, versions
 from flywheel.store.database import make_engine, session_factory, transaction, upgrade
-from flywheel.store.photos import PhotoStore
 from flywheel.synth.world import default_world
 from scanhd.dataset import read_dataset
 from scanhd.encoders import build_encoder
@@ -84,7 +84,7 @@ def _train_default(settings: Settings, sessions: sessionmaker[Session], progress
         f"model {model.version} active (validation average Exact {model.validation_exact:.1f}%)",
         file=sys.stderr,
     )
-    photos = PhotoStore(settings.data_dir / "photos")
+    photos = build_photo_store(settings, sessions.kw["bind"])
     checker = StoreChecker(sessions, encoder, profile, photos)
     summary = import_dataset(
         sessions,

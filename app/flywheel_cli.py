@@ -12,13 +12,14 @@ from typing import Any
 
 from sqlalchemy import select
 
+from app.photo_storage import build_photo_store
 from app.service_cli import CommandError, command_settings, database_sessions
 from flywheel.importing import import_dataset
 from flywheel.knowledge import OBJECTS_BY_ID
 from flywheel.retraining import Retrainer
 from flywheel.review.store_checks import StoreChecker
 from flywheel.store.models import Photo, Sample
-from flywheel.store.photos import EXTENSIONS, PhotoStore
+from flywheel.store.photos import EXTENSIONS
 from scanhd.dataset import MANIFEST, SLOT_FIELDS, read_dataset
 from scanhd.encoders import build_encoder
 from scanhd.encoders.cache import EmbeddingCache
@@ -58,7 +59,7 @@ def _retrain(arguments: argparse.Namespace) -> None:
             sessions,
             encoder,
             load_profile(),
-            PhotoStore(settings.data_dir / "photos"),
+            build_photo_store(settings, sessions.kw["bind"]),
             settings.retrain_policy(),
         )
         job = retrainer.run("full" if arguments.full else "incremental", "command line")
@@ -69,12 +70,10 @@ def _export(arguments: argparse.Namespace) -> None:
     out: Path = arguments.out
     if out.exists() and any(out.iterdir()):
         raise CommandError(f"{out} exists and is not empty; choose a new directory")
-    settings = command_settings()
-    photos = PhotoStore(settings.data_dir / "photos")
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".export-", dir=out.parent))
     try:
-        count = _write_export(staging, photos)
+        count = _write_export(staging)
         if out.exists():
             out.rmdir()
         os.replace(staging, out)
@@ -84,10 +83,11 @@ def _export(arguments: argparse.Namespace) -> None:
     print(f"wrote {count} canonical samples to {out / MANIFEST}")
 
 
-def _write_export(root: Path, photos: PhotoStore) -> int:
+def _write_export(root: Path) -> int:
     (root / "images").mkdir()
     lines = []
     with database_sessions() as sessions, sessions() as session:
+        photos = build_photo_store(command_settings(), sessions.kw["bind"])
         rows = session.execute(
             select(Sample, Photo.media_type)
             .join(Photo, Photo.sha256 == Sample.photo_sha256)
@@ -132,8 +132,8 @@ def _import(arguments: argparse.Namespace) -> None:
     )
     cache = EmbeddingCache(settings.data_dir / "embeddings", encoder)
     images = cache.embed_images([sample.image for sample in dataset], progress=not arguments.quiet)
-    photos = PhotoStore(settings.data_dir / "photos")
     with database_sessions() as sessions:
+        photos = build_photo_store(settings, sessions.kw["bind"])
         checker = StoreChecker(sessions, encoder, profile, photos)
         summary = import_dataset(
             sessions,

@@ -7,13 +7,14 @@ import json
 from pathlib import Path
 from typing import Any
 
+from app.photo_storage import build_photo_store
 from app.service_cli import CommandError, _session, command_settings, database_sessions
 from flywheel.labelstudio.annotations import import_annotations
 from flywheel.labelstudio.config import labelling_config
 from flywheel.labelstudio.tasks import PhotoLinks, export_tasks
 from flywheel.review.store_checks import StoreChecker
 from flywheel.store.database import transaction
-from flywheel.store.photos import PhotoStore, _write_atomically
+from flywheel.store.photos import _write_atomically
 from scanhd.encoders import build_encoder
 from scanhd.profile import load_profile
 
@@ -49,12 +50,12 @@ def _export(arguments: argparse.Namespace) -> None:
         raise CommandError("--limit must be at least 1")
     settings = command_settings()
     profile = load_profile()
-    photos = PhotoLinks(
-        PhotoStore(settings.data_dir / "photos"),
-        arguments.photos_url_prefix or f"http://{settings.host}:{settings.port}",
-        embed=arguments.embed_photos,
-    )
     with _session() as session:
+        photos = PhotoLinks(
+            build_photo_store(settings, session.get_bind().engine),
+            arguments.photos_url_prefix or f"http://{settings.host}:{settings.port}",
+            embed=arguments.embed_photos,
+        )
         export = export_tasks(session, profile, photos, limit=arguments.limit)
     if arguments.config is not None:
         _write_atomically(arguments.config, labelling_config(profile).encode())
@@ -74,7 +75,8 @@ def _import(arguments: argparse.Namespace) -> None:
         settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
     )
     with database_sessions() as sessions:
-        checker = StoreChecker(sessions, encoder, profile, PhotoStore(settings.data_dir / "photos"))
+        photos = build_photo_store(settings, sessions.kw["bind"])
+        checker = StoreChecker(sessions, encoder, profile, photos)
         checker.refresh(wait=True)  # revisions are checked against the canonical samples
         with transaction(sessions) as session:
             summary = import_annotations(
