@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import Depends, FastAPI
 from fastapi.concurrency import run_in_threadpool
@@ -13,82 +14,82 @@ from threadpoolctl import threadpool_limits
 
 from app.cors import PhotoCORSMiddleware
 from app.errors import install_error_handlers
-from app.flywheel_runtime import FlywheelRuntime
 from app.limits import BodyLimitMiddleware
-from app.live_reviews import LiveReviewTriage
 from app.load_shedding import LoadSheddingMiddleware
 from app.observability import ObservabilityMiddleware, configure_logging
+from app.openapi import profile_document
 from app.process_state import build_process_state
 from app.recommending import Recommending
 from app.registry import ModelRegistry
 from app.routers import docs, feedback, models, ops, recommend, recommendations, review, samples
+from app.routers.review_groups import router as review_groups_router
 from app.routers.review_page import router as review_page_router
+from app.routers.review_stats import router as review_stats_router
 from app.security_headers import SecurityHeadersMiddleware
 from app.settings import Settings, get_settings
 from app.state import ServiceState
 from app.storable import storable_request
+from flywheel.review.refiner import KnowledgeRefiner
 from flywheel.review.store_checks import StoreChecker
 from scanhd.allocator import return_large_blocks
+from scanhd.profile import SensorProfile
 
 logger = logging.getLogger("scanhd.service")
 
 DESCRIPTION = """Task-aware laser-profiler configuration. Cell controllers POST a pre-scan photo and
-an instruction to `/v1/recommend` and get the five scanner parameters with per-level scores;
+an instruction to `/v1/recommend` and get the scanner parameters with per-level scores;
 they report what was used and how the scan came out to `/v1/feedback`. Every route but the
 health checks needs an API key in the `X-API-Key` header."""
 
 
 def build_state(settings: Settings) -> ServiceState:
-    """Connect, check the schema, load the encoder and the active model (if any)."""
+    """Connect, check the schema, load the encoder, the active model and the checks' reference
+    (each if any)."""
     base = build_process_state(settings)
-    sessions, encoder, profile, photos, outage = (
-        base.sessions,
-        base.encoder,
-        base.profile,
-        base.photos,
-        base.outage,
-    )
-    registry = ModelRegistry(sessions, encoder.fingerprint(), profile, outage)
+    registry = ModelRegistry(base.sessions, base.encoder.fingerprint(), base.profile, base.outage)
     registry.sync()
+    checker = StoreChecker(base.sessions, base.encoder, base.profile, base.photos)
+    checker.sync()
     recommending = Recommending(
-        sessions,
+        base.sessions,
         registry,
-        encoder,
-        photos,
+        base.encoder,
+        base.photos,
         max_image_bytes=settings.max_image_bytes,
         max_image_pixels=settings.max_image_pixels,
         text_cache_size=settings.text_cache_size,
     )
-    checker = StoreChecker(sessions, encoder, profile, photos)
-    flywheel = FlywheelRuntime(
-        sessions, encoder, profile, photos, registry, settings, checker, outage
-    )
     return ServiceState(
         settings,
         base.engine,
-        sessions,
-        profile,
-        encoder,
-        photos,
+        base.sessions,
+        base.profile,
+        base.encoder,
+        base.photos,
         registry,
         recommending,
-        flywheel,
-        outage,
-        LiveReviewTriage(
-            sessions,
-            settings.review_live_per_hour,
-            settings.review_live_poll_seconds,
-            outage,
-        ),
+        checker,
+        KnowledgeRefiner(base.profile),
+        base.outage,
     )
 
 
 class ScanHDApp(FastAPI):
     """FastAPI with the security headers outside Starlette's own error middleware, so that
-    even the answer to an unexpected error carries them."""
+    even the answer to an unexpected error carries them, and with an OpenAPI document of the
+    configured sensor profile."""
+
+    def __init__(self, sensor_profile: Callable[[], SensorProfile], **options: Any) -> None:
+        super().__init__(**options)
+        self.sensor_profile = sensor_profile
 
     def build_middleware_stack(self) -> ASGIApp:
         return SecurityHeadersMiddleware(super().build_middleware_stack())
+
+    def openapi(self) -> dict[str, Any]:
+        if self.openapi_schema is None:
+            self.openapi_schema = profile_document(super().openapi(), self.sensor_profile())
+        return self.openapi_schema
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -104,20 +105,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return_large_blocks()  # a large photo's memory is given back once it is freed
         state = await run_in_threadpool(build_state, settings)
         app.state.scanhd = state
-        state.registry.follow(settings.model_poll_seconds)
-        state.flywheel.start()
-        state.live_reviews.start()
+        # What scanhd worker promotes and fits reaches this worker through the database.
+        state.registry.follow(settings.model_poll_seconds, state.checker.sync)
         logger.info("serving", extra={"fields": {"model_loaded": state.registry.loaded}})
         try:
             yield
         finally:
-            state.live_reviews.stop()
-            state.flywheel.stop()
             state.registry.stop()
             state.engine.dispose()
             blas.restore_original_limits()
 
     app = ScanHDApp(
+        settings.sensor_profile,
         title="ScanHD",
         version="1",
         description=DESCRIPTION,
@@ -127,6 +126,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         redoc_url=None,
     )
     install_error_handlers(app)
+    app.include_router(review_stats_router)  # first: /v1/review/{item_id} would take "stats"
+    app.include_router(review_groups_router)  # and "groups"
     for module in (recommend, feedback, recommendations, models, review, samples, ops, docs):
         app.include_router(module.router)
     app.include_router(review_page_router)

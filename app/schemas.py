@@ -18,19 +18,9 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from app.storable import ERROR_TYPE, REFUSAL, storable
-from scanhd.profile import load_profile
 
 LevelValue = StrictInt | StrictFloat | StrictStr
 Outcome = Literal["ok", "saturated", "clipped", "dropouts", "too_sparse", "other"]
-
-EXAMPLE_PARAMETERS: dict[str, Any] = {
-    "sampling_frequency": 500,
-    "measurement_range_x": "half",
-    "exposure_time": 120,
-    "cmos_dynamic_range": 5,
-    "light_intensity": "normal",
-}
-
 
 MAX_OFFSET = 2**31 - 1
 """Largest page offset a listing takes (beyond it the databases' integers overflow)."""
@@ -39,26 +29,13 @@ LETTER_PATTERN = r"[^\W\d_]"
 """Somewhere in the text, a letter (documented here; the core's instruction check enforces it)."""
 
 
-def _parameters_schema() -> dict[str, Any]:
-    """The five parameters as the sensor profile defines them: every one, and only its levels.
+PARAMETERS_PLACEHOLDER: dict[str, Any] = {"x-scanhd-profile": "ScannerParameters"}
+"""Where the parameters' schema goes: the configured profile's, which the app puts in its
+OpenAPI document (``app.openapi``), so that no model depends on a profile at import."""
 
-    The domain check (the profile) enforces this and answers with the offending field; the
-    schema says the same thing so that clients and generated tests know the valid values.
-    """
-    profile = load_profile()
-    return {
-        "type": "object",
-        "properties": {
-            spec.name: {"enum": list(spec.levels), "title": spec.label}
-            for spec in profile.parameters
-        },
-        "required": list(profile.names),
-        "additionalProperties": False,
-    }
-
-
-ScannerParameters = Annotated[dict[str, LevelValue], WithJsonSchema(_parameters_schema())]
-"""All five parameters of the sensor profile, each one of its levels."""
+ScannerParameters = Annotated[dict[str, LevelValue], WithJsonSchema(PARAMETERS_PLACEHOLDER)]
+"""Every parameter of the configured sensor profile, each one of its levels (the profile
+checks this and names the offending field)."""
 
 
 STORABLE_PATTERN = r"^[^\u0000]*$"
@@ -166,8 +143,7 @@ class RecommendationPublic(BaseModel):
 class FeedbackCreate(Strict):
     recommendation_id: str = Field(min_length=1, max_length=32)
     parameters_used: ScannerParameters = Field(
-        description="All five parameters as used on the scanner.",
-        examples=[EXAMPLE_PARAMETERS],
+        description="Every parameter as used on the scanner."
     )
     outcome: Outcome
     note: str | None = Field(None, max_length=2000)
@@ -295,7 +271,7 @@ class FeedbackNoteCreate(Strict):
 class VerdictCreate(Strict):
     decision: Decision
     parameters: ScannerParameters | None = Field(
-        None, description="Corrected parameters (revise only).", examples=[EXAMPLE_PARAMETERS]
+        None, description="Corrected parameters (revise only)."
     )
     instruction: str | None = Field(
         None,
@@ -317,6 +293,63 @@ class VerdictPublic(BaseModel):
     )
 
 
+ReviewSource = Literal["check", "live", "feedback"]
+QueueSort = Literal["priority", "margin"]
+
+
+class ReviewGroupPublic(BaseModel):
+    key: str = Field(
+        description="The samples' key, whose views are reviewed together; a live item's own id."
+    )
+    object_id: str | None
+    cells: list[str] = Field(description="The cells its views came from (live and feedback).")
+    sources: list[str]
+    criteria: list[str] = Field(description="The failing checks and triggers of its views.")
+    priority: int
+    claimed_by: str | None = Field(description="Who holds the group now, if anyone.")
+    lease_expires_at: datetime | None
+    views: list[ReviewItemPublic] = Field(description="Its undecided items, oldest first.")
+
+
+class ReviewGroupsPublic(BaseModel):
+    data: list[ReviewGroupPublic]
+    count: int
+
+
+class ViewVerdictCreate(VerdictCreate):
+    item_id: str = Field(min_length=1, max_length=32, description="A view (item) of the group.")
+
+
+class GroupVerdictCreate(VerdictCreate):
+    """One verdict for every view of the group, but for the views named in ``views``."""
+
+    views: list[ViewVerdictCreate] = Field(
+        default_factory=list,
+        max_length=500,
+        description="Views that get another verdict or label than the rest of the group.",
+    )
+
+
+class GroupVerdictPublic(BaseModel):
+    key: str
+    verdicts: list[VerdictPublic] = Field(description="One per view the verdict decided.")
+
+
+class BulkAcceptCreate(Strict):
+    """The queue's filters: every claimable group they select is accepted (one is required)."""
+
+    source: ReviewSource | None = None
+    criterion: str | None = Field(None, min_length=1, max_length=50)
+    object_id: str | None = Field(None, min_length=1, max_length=100)
+    cell_id: str | None = Field(None, min_length=1, max_length=100)
+    feedback: list[FeedbackNoteCreate] = Field(default_factory=list, max_length=20)
+
+
+class BulkAcceptPublic(BaseModel):
+    accepted: dict[str, int] = Field(description="Views accepted, by key.")
+    skipped: dict[str, str] = Field(description="Why a selected key was left alone, by key.")
+
+
 class RetrainCreate(Strict):
     kind: Literal["incremental", "full"] = "incremental"
 
@@ -325,16 +358,18 @@ class RetrainJobPublic(BaseModel):
     id: str
     kind: str
     status: str = Field(
-        description="running, promoted, rejected, skipped, failed or abandoned (its process "
-        "died; the report's ``abandoned`` says when and why)."
+        description="queued (waiting for scanhd worker), running, promoted, rejected, skipped, "
+        "failed or abandoned (its worker died; the report's ``abandoned`` says when and why, "
+        "``retried_by`` which job runs it again)."
     )
-    started_at: datetime
+    started_at: datetime = Field(description="When it was queued, then when a worker took it.")
     finished_at: datetime | None
     started_by: str
     parent_version: str | None
     candidate_version: str | None
     promoted: bool
     report: dict[str, Any]
+    retries: str | None = Field(description="The abandoned job this one runs again, if any.")
 
 
 class RetrainJobsPublic(BaseModel):

@@ -18,8 +18,27 @@ class NotFoundError(FlywheelError):
         self.identifier = identifier
 
 
+class PhotoMissingError(FlywheelError):
+    """A photo the store has a row for but not its bytes (a file or rows deleted by hand)."""
+
+    def __init__(self, sha256: str, sample_id: str | None = None) -> None:
+        owner = f"the photo of sample {sample_id}" if sample_id is not None else "the photo"
+        super().__init__(f"{owner} ({sha256}) is missing from the photo store")
+        self.sha256 = sha256
+        self.sample_id = sample_id
+        self.field = None if sample_id is None else "sample_id"
+
+
+class PhotoChecksumError(FlywheelError):
+    """Stored photo bytes whose sha256 is not the one the photo is stored under."""
+
+
 class InvalidInputError(FlywheelError):
-    """A value the flywheel refuses (an empty name, an unknown role)."""
+    """A value the flywheel refuses (an empty name, an unknown role), and the field it was in."""
+
+    def __init__(self, message: str, field: str | None = None) -> None:
+        super().__init__(message)
+        self.field = field
 
 
 class ConflictError(FlywheelError):

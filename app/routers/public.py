@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 from app.schemas import (
     CheckResultPublic,
+    Decision,
     FeedbackPublic,
     ModelVersionPublic,
     ParameterChoicePublic,
@@ -14,7 +17,9 @@ from app.schemas import (
     SampleDetail,
     SampleEventPublic,
     SamplePublic,
+    VerdictPublic,
 )
+from flywheel.review.verdicts import VerdictOutcome
 from flywheel.store.models import (
     Feedback,
     ModelVersion,
@@ -136,6 +141,17 @@ def review_item_public(
     )
 
 
+def verdict_public(outcome: VerdictOutcome) -> VerdictPublic:
+    verdict = outcome.verdict
+    return VerdictPublic(
+        verdict_id=verdict.id,
+        item_id=verdict.item_id,
+        decision=cast(Decision, verdict.decision),
+        sample=sample_public(outcome.sample) if outcome.sample is not None else None,
+        requeued_item_id=outcome.requeued.id if outcome.requeued is not None else None,
+    )
+
+
 def retrain_job_public(job: RetrainJob) -> RetrainJobPublic:
     return RetrainJobPublic(
         id=job.id,
@@ -148,4 +164,5 @@ def retrain_job_public(job: RetrainJob) -> RetrainJobPublic:
         candidate_version=job.candidate_version,
         promoted=job.promoted,
         report=job.report,
+        retries=job.retries,
     )

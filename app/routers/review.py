@@ -10,7 +10,7 @@ from sqlalchemy.orm import Session
 
 from app.deps import ReviewerCaller, SessionDep, StateDep
 from app.reviewing import deciding, item_rows
-from app.routers.public import review_item_public, sample_public
+from app.routers.public import review_item_public, verdict_public
 from app.routers.responses import errors
 from app.schemas import (
     MAX_OFFSET,
@@ -99,20 +99,17 @@ async def submit_verdict(
     return await run_in_threadpool(_decide, state, item_id, body, caller)
 
 
-def _decide(
-    state: ServiceState, item_id: str, body: VerdictCreate, caller: Caller
-) -> VerdictPublic:
-    verdict = VerdictInput(
+def verdict_input(body: VerdictCreate) -> VerdictInput:
+    return VerdictInput(
         decision=body.decision,
         parameters=body.parameters,
         instruction=body.instruction,
         feedback=tuple(FeedbackNote(note.criterion, note.note) for note in body.feedback),
     )
-    with deciding(state, item_id, caller.name, verdict) as outcome:
-        return VerdictPublic(
-            verdict_id=outcome.verdict.id,
-            item_id=item_id,
-            decision=body.decision,
-            sample=sample_public(outcome.sample) if outcome.sample is not None else None,
-            requeued_item_id=outcome.requeued.id if outcome.requeued is not None else None,
-        )
+
+
+def _decide(
+    state: ServiceState, item_id: str, body: VerdictCreate, caller: Caller
+) -> VerdictPublic:
+    with deciding(state, item_id, caller.name, verdict_input(body)) as outcome:
+        return verdict_public(outcome)

@@ -86,7 +86,8 @@ def _priority(source: str, reasons: list[dict[str, Any]]) -> int:
     return PRIORITY[source] + len(reasons)
 
 
-def _available(now: datetime) -> Any:
+def available(now: datetime) -> Any:
+    """Items nobody holds: open, or claimed under a lease that has expired."""
     return or_(
         ReviewItem.status == "open",
         and_(ReviewItem.status == "claimed", ReviewItem.lease_expires_at < now),
@@ -96,11 +97,11 @@ def _available(now: datetime) -> Any:
 def list_queue(session: Session, *, limit: int = 50, offset: int = 0) -> QueuePage:
     """Items a reviewer may claim now, by priority, then uncertainty, then age."""
     now = utc_now()
-    available = _available(now)
-    count = session.scalar(select(func.count()).select_from(ReviewItem).where(available)) or 0
+    claimable = available(now)
+    count = session.scalar(select(func.count()).select_from(ReviewItem).where(claimable)) or 0
     items = session.scalars(
         select(ReviewItem)
-        .where(available)
+        .where(claimable)
         .order_by(ReviewItem.priority.desc(), ReviewItem.uncertainty.desc(), ReviewItem.created_at)
         .limit(limit)
         .offset(offset)
@@ -128,7 +129,7 @@ def claim(
         .where(
             ReviewItem.id == item_id,
             or_(
-                _available(now),
+                available(now),
                 and_(ReviewItem.status == "claimed", ReviewItem.claimed_by == reviewer),
             ),
         )

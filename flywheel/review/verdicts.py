@@ -7,14 +7,14 @@ returns to the queue (one round further) when it does not, until the round limit
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from sqlalchemy.orm import Session
 
-from flywheel.errors import InvalidInputError
-from flywheel.review import queue
+from flywheel.errors import ConflictError, InvalidInputError
+from flywheel.review import groups, queue
 from flywheel.review.refiner import Refiner
 from flywheel.review.routing import route_checked
 from flywheel.store import samples
@@ -66,6 +66,86 @@ def decide(
     """Apply a verdict to an item the reviewer holds (else :class:`ConflictError`)."""
     _validate(verdict, profile)
     item = queue.settle(session, item_id, reviewer)
+    return _apply(session, item, reviewer, verdict, check_sample, round_limit, refiner)
+
+
+@dataclass(frozen=True)
+class ViewVerdict:
+    """A view of a group that gets another verdict (or label) than the rest of its group."""
+
+    item_id: str
+    verdict: VerdictInput
+
+
+def decide_group(
+    session: Session,
+    key: str,
+    reviewer: str,
+    verdict: VerdictInput,
+    *,
+    exceptions: Sequence[ViewVerdict] = (),
+    profile: SensorProfile,
+    check_sample: CheckSample,
+    round_limit: int = DEFAULT_ROUND_LIMIT,
+    refiner: Refiner | None = None,
+) -> list[VerdictOutcome]:
+    """Apply one verdict to every view of ``key`` the reviewer holds, ``exceptions`` aside.
+
+    Each view gets the verdict row and audit rows a single verdict would give it. An exception
+    naming an item that is not a view of ``key`` is refused by name before anything changes.
+    """
+    _validate(verdict, profile)
+    for index, exception in enumerate(exceptions):
+        _validate(exception.verdict, profile, field=f"views[{index}]")
+    differing = _differing_views(session, key, exceptions)
+    items = groups.settle_group(session, key, reviewer)
+    unheld = sorted(set(differing) - {item.id for item in items})
+    if unheld:
+        raise ConflictError(f"view {unheld[0]} of key {key} is not one you hold undecided")
+    return [
+        _apply(
+            session,
+            item,
+            reviewer,
+            differing.get(item.id, verdict),
+            check_sample,
+            round_limit,
+            refiner,
+        )
+        for item in items
+    ]
+
+
+def _differing_views(
+    session: Session, key: str, exceptions: Sequence[ViewVerdict]
+) -> dict[str, VerdictInput]:
+    """The exceptions by item id, each checked to be a view of ``key`` and named once."""
+    keys = groups.keys_of(session, [exception.item_id for exception in exceptions])
+    differing: dict[str, VerdictInput] = {}
+    for index, exception in enumerate(exceptions):
+        field, item_id = f"views[{index}].item_id", exception.item_id
+        if item_id not in keys:
+            raise InvalidInputError(f"item {item_id} is no view of key {key}", field)
+        if keys[item_id] != key:
+            raise InvalidInputError(
+                f"item {item_id} is a view of key {keys[item_id]}, not of key {key}", field
+            )
+        if item_id in differing:
+            raise InvalidInputError(f"item {item_id} is named twice", field)
+        differing[item_id] = exception.verdict
+    return differing
+
+
+def _apply(
+    session: Session,
+    item: ReviewItem,
+    reviewer: str,
+    verdict: VerdictInput,
+    check_sample: CheckSample,
+    round_limit: int,
+    refiner: Refiner | None,
+) -> VerdictOutcome:
+    """What a verdict does to a settled item's sample, and its verdict row."""
     sample = _subject(session, item, verdict, reviewer)
     requeued = None
     note = "; ".join(f"{entry.criterion}: {entry.note}" for entry in verdict.feedback) or None
@@ -156,20 +236,23 @@ def recommended_levels(record: RecommendationRecord) -> dict[str, Any]:
     return {name: choice["value"] for name, choice in record.parameters.items()}
 
 
-def _validate(verdict: VerdictInput, profile: SensorProfile) -> None:
+def _validate(verdict: VerdictInput, profile: SensorProfile, field: str | None = None) -> None:
     if verdict.decision not in DECISIONS:
-        raise InvalidInputError(f"decision must be one of {', '.join(DECISIONS)}")
+        raise InvalidInputError(f"decision must be one of {', '.join(DECISIONS)}", field)
     for entry in verdict.feedback:
         if entry.criterion not in CRITERIA:
             raise InvalidInputError(
-                f"feedback criterion {entry.criterion!r} is not one of {', '.join(CRITERIA)}"
+                f"feedback criterion {entry.criterion!r} is not one of {', '.join(CRITERIA)}",
+                field,
             )
     if verdict.decision == "revise":
         if verdict.parameters is None and verdict.instruction is None:
-            raise InvalidInputError("a revision needs corrected parameters or instruction")
+            raise InvalidInputError("a revision needs corrected parameters or instruction", field)
         if verdict.parameters is not None:
             profile.encode(verdict.parameters)  # names the offending field; nothing is snapped
         if verdict.instruction is not None:
             check_instruction(verdict.instruction)
     elif verdict.parameters is not None or verdict.instruction is not None:
-        raise InvalidInputError(f"a verdict '{verdict.decision}' takes no corrections; use revise")
+        raise InvalidInputError(
+            f"a verdict '{verdict.decision}' takes no corrections; use revise", field
+        )

@@ -24,6 +24,8 @@ MAX_EXAMPLES = 15
 CONTENT_RULES = {
     ("/v1/recommend", "post"): "whether the bytes are a decodable photo under the pixel limit",
     ("/v1/review/{item_id}/verdict", "post"): "which decisions take corrections",
+    ("/v1/review/groups/{key}/verdict", "post"): "which decisions take corrections",
+    ("/v1/review/groups/accept", "post"): "that at least one filter is given",
 }
 """Operations whose valid requests depend on more than JSON Schema can say: a schema-valid
 request may be refused with a documented 4xx, so only the check that schema-valid data is

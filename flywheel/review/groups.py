@@ -1,0 +1,283 @@
+"""The views of one key, reviewed together: listing, filtering, one claim and one settlement.
+
+A key is photographed from many views (positions, rotations, lighting) under one label, so the
+queue shows a key once: its undecided items form a group (``ReviewItem.group_key``, the sample's
+key, else the item's own id). A claim takes every view in one conditional UPDATE and is refused
+as a whole when someone else holds any of them; a verdict closes the views its reviewer holds in
+one conditional UPDATE, so of two verdicts sent at once exactly one closes the group.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from datetime import datetime, timedelta
+
+from sqlalchemy import and_, func, or_, select, update
+from sqlalchemy.orm import Session, aliased
+
+from flywheel.errors import ConflictError, InvalidInputError, NotFoundError
+from flywheel.review.queue import DEFAULT_LEASE, available
+from flywheel.store.models import Feedback, RecommendationRecord, ReviewItem, Sample, utc_now
+
+SORTS = ("priority", "margin")
+"""``priority``: most urgent source and most failing checks first; ``margin``: the views the
+model is least sure of first."""
+
+
+@dataclass(frozen=True)
+class QueueFilter:
+    """Which groups to show: each given field must match at least one of the group's views."""
+
+    source: str | None = None
+    criterion: str | None = None
+    """The name of a failing check or trigger among a view's reasons."""
+    object_id: str | None = None
+    cell_id: str | None = None
+
+    def __bool__(self) -> bool:
+        return any((self.source, self.criterion, self.object_id, self.cell_id))
+
+    def admits(self, group: ReviewGroup) -> bool:
+        return (
+            (self.source is None or self.source in group.sources)
+            and (self.criterion is None or self.criterion in group.criteria)
+            and (self.object_id is None or self.object_id == group.object_id)
+            and (self.cell_id is None or self.cell_id in group.cells)
+        )
+
+
+@dataclass(frozen=True)
+class ReviewGroup:
+    """The undecided items of one key, oldest first."""
+
+    key: str
+    items: tuple[ReviewItem, ...]
+    object_id: str | None
+    cells: frozenset[str] = field(default_factory=frozenset)
+
+    @property
+    def priority(self) -> int:
+        return max(item.priority for item in self.items)
+
+    @property
+    def margin(self) -> float:
+        """How sure the model is of the least sure view (smaller is less sure)."""
+        return -max(item.uncertainty for item in self.items)
+
+    @property
+    def sources(self) -> frozenset[str]:
+        return frozenset(item.source for item in self.items)
+
+    @property
+    def criteria(self) -> frozenset[str]:
+        return frozenset(reason.get("name", "") for item in self.items for reason in item.reasons)
+
+    @property
+    def created_at(self) -> datetime:
+        return min(item.created_at for item in self.items)
+
+    def holder(self, now: datetime) -> str | None:
+        """Who holds an unexpired claim on any of the views (``None`` when nobody does)."""
+        return next((item.claimed_by for item in self.items if _held(item, now)), None)
+
+
+@dataclass(frozen=True)
+class GroupPage:
+    groups: list[ReviewGroup]
+    count: int
+
+
+def list_groups(
+    session: Session,
+    selection: QueueFilter = QueueFilter(),
+    *,
+    sort: str = "priority",
+    limit: int | None = 50,
+    offset: int = 0,
+) -> GroupPage:
+    """Groups a reviewer may claim now (nobody holds any of their views), filtered and sorted."""
+    if sort not in SORTS:
+        raise InvalidInputError(f"sort must be one of {', '.join(SORTS)}")
+    now = utc_now()
+    groups = [
+        group
+        for group in undecided_groups(session)
+        if group.holder(now) is None and selection.admits(group)
+    ]
+    if sort == "margin":
+        groups.sort(key=lambda group: (group.margin, -group.priority, group.created_at))
+    else:
+        groups.sort(key=lambda group: (-group.priority, group.margin, group.created_at))
+    end = None if limit is None else offset + limit
+    return GroupPage(groups[offset:end], len(groups))
+
+
+def claimed_groups(session: Session) -> list[ReviewGroup]:
+    """Groups someone holds now, the claim that expires first first."""
+    now = utc_now()
+    held = [group for group in undecided_groups(session) if group.holder(now) is not None]
+    return sorted(held, key=lambda group: min(_expiries(group)))
+
+
+def _expiries(group: ReviewGroup) -> Iterable[datetime]:
+    return (item.lease_expires_at for item in group.items if item.lease_expires_at is not None)
+
+
+def undecided_groups(session: Session, key: str | None = None) -> list[ReviewGroup]:
+    """Every group with an undecided view (or only ``key``'s), with its object and cells.
+
+    One query: the view's object is its sample's, its cell the live recommendation's or, for
+    feedback, the cell of the recommendation the feedback answered.
+    """
+    live = aliased(RecommendationRecord)
+    answered = aliased(RecommendationRecord)
+    query = (
+        select(ReviewItem, Sample.object_id, func.coalesce(live.cell_id, answered.cell_id))
+        .outerjoin(Sample, Sample.id == ReviewItem.sample_id)
+        .outerjoin(live, live.id == ReviewItem.recommendation_id)
+        .outerjoin(Feedback, Feedback.sample_id == ReviewItem.sample_id)
+        .outerjoin(answered, answered.id == Feedback.recommendation_id)
+        .where(ReviewItem.status != "done")
+        .order_by(ReviewItem.created_at, ReviewItem.id)
+        # The conditional updates bypass the session: read the rows as the database has them.
+        .execution_options(populate_existing=True)
+    )
+    if key is not None:
+        query = query.where(ReviewItem.group_key == key)
+    items: dict[str, dict[str, ReviewItem]] = {}
+    objects: dict[str, str | None] = {}
+    cells: dict[str, set[str]] = {}
+    for item, object_id, cell_id in session.execute(query):
+        items.setdefault(item.group_key, {})[item.id] = item
+        objects[item.group_key] = objects.get(item.group_key) or object_id
+        cells.setdefault(item.group_key, set()).update([cell_id] if cell_id else [])
+    return [
+        ReviewGroup(key, tuple(views.values()), objects[key], frozenset(cells[key]))
+        for key, views in items.items()
+    ]
+
+
+def get_group(session: Session, key: str) -> ReviewGroup:
+    """The undecided views of ``key``; :class:`NotFoundError` when there are none."""
+    found = undecided_groups(session, key)
+    if not found:
+        if _ever_queued(session, key):
+            raise ConflictError(f"review group {key} is already decided")
+        raise NotFoundError("review group", key)
+    return found[0]
+
+
+def claim_group(
+    session: Session, key: str, reviewer: str, lease: timedelta = DEFAULT_LEASE
+) -> ReviewGroup:
+    """Take every undecided view of ``key`` for ``lease``, or none of them.
+
+    Refused with :class:`ConflictError` (and the transaction rolled back by its caller) when
+    anyone else holds a view; claiming a group one already holds renews the lease.
+    """
+    now = utc_now()
+    _lock(session, key)
+    session.execute(
+        update(ReviewItem)
+        .where(
+            ReviewItem.group_key == key,
+            or_(
+                available(now),
+                and_(ReviewItem.status == "claimed", ReviewItem.claimed_by == reviewer),
+            ),
+        )
+        .values(status="claimed", claimed_by=reviewer, lease_expires_at=now + lease)
+        .execution_options(synchronize_session=False)
+    )
+    group = get_group(session, key)
+    others = {item.claimed_by for item in group.items if item.claimed_by not in (reviewer, None)}
+    if others:
+        raise ConflictError(f"review group {key} is claimed by {', '.join(sorted(others))}")
+    return group
+
+
+def release_group(session: Session, key: str, reviewer: str) -> ReviewGroup:
+    """Give the views ``reviewer`` holds back to the queue (a skip)."""
+    released = session.scalars(
+        update(ReviewItem)
+        .where(
+            ReviewItem.group_key == key,
+            ReviewItem.status == "claimed",
+            ReviewItem.claimed_by == reviewer,
+        )
+        .values(status="open", claimed_by=None, lease_expires_at=None)
+        .returning(ReviewItem.id)
+        .execution_options(synchronize_session=False)
+    ).all()
+    group = get_group(session, key)
+    if not released:
+        raise ConflictError(f"review group {key} is not claimed by {reviewer}; claim it first")
+    return group
+
+
+def settle_group(session: Session, key: str, reviewer: str) -> list[ReviewItem]:
+    """Close every view of ``key`` that ``reviewer`` holds, for their verdict; the closed items.
+
+    One conditional UPDATE on (holder, status, lease) over the group: of two verdicts sent at
+    once the second waits for the first's commit and then closes nothing (:class:`ConflictError`).
+    """
+    now = utc_now()
+    _lock(session, key)
+    closed = session.scalars(
+        update(ReviewItem)
+        .where(
+            ReviewItem.group_key == key,
+            ReviewItem.status == "claimed",
+            ReviewItem.claimed_by == reviewer,
+            ReviewItem.lease_expires_at >= now,
+        )
+        .values(status="done", closed_at=now, lease_expires_at=None)
+        .returning(ReviewItem.id)
+        .execution_options(synchronize_session=False)
+    ).all()
+    if not closed:
+        get_group(session, key)  # already decided, or never queued
+        raise ConflictError(f"review group {key} is not claimed by {reviewer}; claim it first")
+    return _items(session, closed)
+
+
+def _lock(session: Session, key: str) -> None:
+    """Lock the group's rows in id order before updating them, so that two transactions
+    updating one group wait for each other instead of deadlocking (no-op on SQLite, whose
+    writers take the whole database)."""
+    session.execute(
+        select(ReviewItem.id)
+        .where(ReviewItem.group_key == key, ReviewItem.status != "done")
+        .order_by(ReviewItem.id)
+        .with_for_update()
+    ).all()
+
+
+def _items(session: Session, ids: Iterable[str]) -> list[ReviewItem]:
+    query = (
+        select(ReviewItem)
+        .where(ReviewItem.id.in_(list(ids)))
+        .order_by(ReviewItem.created_at, ReviewItem.id)
+        .execution_options(populate_existing=True)
+    )
+    return list(session.scalars(query))
+
+
+def _ever_queued(session: Session, key: str) -> bool:
+    query = select(ReviewItem.id).where(ReviewItem.group_key == key).limit(1)
+    return session.scalar(query) is not None
+
+
+def _held(item: ReviewItem, now: datetime) -> bool:
+    expires = item.lease_expires_at
+    return item.status == "claimed" and expires is not None and expires >= now
+
+
+def keys_of(session: Session, item_ids: Iterable[str]) -> dict[str, str]:
+    """The key each named item belongs to (items that do not exist are left out)."""
+    ids = list(item_ids)
+    if not ids:
+        return {}
+    query = select(ReviewItem.id, ReviewItem.group_key).where(ReviewItem.id.in_(ids))
+    return {item_id: key for item_id, key in session.execute(query)}
