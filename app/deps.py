@@ -10,13 +10,15 @@ from __future__ import annotations
 from collections.abc import Awaitable, Callable, Iterator
 from typing import Annotated
 
-from fastapi import Depends, Request, Security
+from fastapi import Depends, Query, Request, Security
 from fastapi.concurrency import run_in_threadpool
 from fastapi.security import APIKeyHeader
 from sqlalchemy.orm import Session
 
 from app.state import ServiceState
+from flywheel.errors import PermissionDeniedError
 from flywheel.store.keys import Caller, authenticate, require_role
+from flywheel.store.photo_links import PhotoSigner
 
 api_key_header = APIKeyHeader(
     name="X-API-Key", auto_error=False, description="An API key from `scanhd keys create`."
@@ -70,7 +72,41 @@ def role(*roles: str) -> Callable[[Caller], Awaitable[Caller]]:
     return check
 
 
+SIGNED_LINK_CALLER = "signed photo link"
+
+
+async def photo_reader(
+    request: Request,
+    state: StateDep,
+    sample_id: str,
+    api_key: Annotated[str | None, Security(api_key_header)],
+    expires: Annotated[
+        int | None, Query(description="Expiry (unix seconds) of a signed photo link.")
+    ] = None,
+    signature: Annotated[
+        str | None, Query(max_length=200, description="HMAC of a signed photo link.")
+    ] = None,
+) -> str:
+    """Who reads a photo: a reviewer's API key, or a signed link (from a Label Studio export)
+    that a browser can follow without a key; a link's parameters, when present, decide."""
+    if expires is None and signature is None:
+        caller = require_role(await get_caller(request, state, api_key), "reviewer")
+        return caller.name
+    if expires is None or signature is None:
+        raise PermissionDeniedError("a photo link needs both 'expires' and 'signature'")
+    await run_in_threadpool(_verify_photo_link, state, sample_id, expires, signature)
+    request.state.caller = SIGNED_LINK_CALLER
+    return SIGNED_LINK_CALLER
+
+
+def _verify_photo_link(state: ServiceState, sample_id: str, expires: int, signature: str) -> None:
+    with state.sessions() as session, session.begin():
+        signer = PhotoSigner.for_service(session, state.settings.photo_url_key())
+    signer.verify(sample_id, expires, signature)
+
+
 CellCaller = Annotated[Caller, Depends(role("cell"))]
 ReviewerCaller = Annotated[Caller, Depends(role("reviewer"))]
 ReaderCaller = Annotated[Caller, Depends(role("cell", "reviewer"))]
 AdminCaller = Annotated[Caller, Depends(role("admin"))]
+PhotoReader = Annotated[str, Depends(photo_reader)]

@@ -9,11 +9,12 @@ from typing import Any
 
 from app.photo_storage import build_photo_store
 from app.service_cli import CommandError, _session, command_settings, database_sessions
-from flywheel.labelstudio.annotations import import_annotations
+from flywheel.labelstudio.annotations import import_annotations, plan_import
 from flywheel.labelstudio.config import labelling_config
 from flywheel.labelstudio.tasks import PhotoLinks, export_tasks
 from flywheel.review.store_checks import StoreChecker
 from flywheel.store.database import transaction
+from flywheel.store.photo_links import PhotoSigner
 from flywheel.store.photos import _write_atomically
 from scanhd.encoders import build_encoder
 from scanhd.profile import load_profile
@@ -54,6 +55,8 @@ def _export(arguments: argparse.Namespace) -> None:
         photos = PhotoLinks(
             build_photo_store(settings, session.get_bind().engine),
             arguments.photos_url_prefix or f"http://{settings.host}:{settings.port}",
+            PhotoSigner.for_service(session, settings.photo_url_key()),
+            settings.photo_url_lifetime(),
             embed=arguments.embed_photos,
         )
         export = export_tasks(session, profile, photos, limit=arguments.limit)
@@ -61,7 +64,10 @@ def _export(arguments: argparse.Namespace) -> None:
         _write_atomically(arguments.config, labelling_config(profile).encode())
         print(f"wrote {arguments.config}")
     _write_atomically(arguments.out, json.dumps(export.tasks, indent=2).encode() + b"\n")
-    print(f"wrote {arguments.out}: {len(export.tasks)} of {export.queued} queue items")
+    print(
+        f"wrote {arguments.out}: {len(export.tasks)} of {export.queued} queue items"
+        f" (export {export.export_id})"
+    )
 
 
 def _import(arguments: argparse.Namespace) -> None:
@@ -71,14 +77,19 @@ def _import(arguments: argparse.Namespace) -> None:
         raise CommandError(f"{arguments.annotations}: cannot be read ({exc})") from exc
     settings = command_settings()
     profile = load_profile()
-    encoder = build_encoder(
-        settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
-    )
     with database_sessions() as sessions:
+        with sessions() as session:  # the whole file checked first: a bad one waits for nothing
+            plan = plan_import(session, text, profile=profile, reviewer=arguments.reviewer)
+        encoder = build_encoder(
+            settings.encoder,
+            clip_model=settings.clip_model,
+            clip_checkpoint=settings.clip_checkpoint,
+        )
         photos = build_photo_store(settings, sessions.kw["bind"])
         checker = StoreChecker(sessions, encoder, profile, photos)
-        checker.refresh(wait=True)  # revisions are checked against the canonical samples
-        with transaction(sessions) as session:
+        if plan.revisions:  # only revisions are checked, against the canonical samples
+            checker.update_reference()  # the worker's, or one fitted and stored now
+        with transaction(sessions) as session:  # read again: the store may have moved since
             summary = import_annotations(
                 session,
                 text,

@@ -6,11 +6,13 @@ from datetime import timedelta
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from flywheel.retraining import RetrainPolicy
 from flywheel.store.database import sqlite_url
+from scanhd.errors import ProfileError
+from scanhd.profile import DEFAULT_PROFILE, SensorProfile, load_profile
 
 
 class Settings(BaseSettings):
@@ -25,9 +27,35 @@ class Settings(BaseSettings):
     """SQLAlchemy URL; empty means the SQLite file ``<data_dir>/scanhd.db``. For several replicas
     or cells use PostgreSQL, e.g. ``postgresql+psycopg://scanhd:...@db:5432/scanhd``."""
 
+    photo_store: Literal["auto", "database", "directory"] = "auto"
+    """Where photo bytes are kept: ``database`` (in their own table, shared by every replica on
+    the database), ``directory`` (files under ``<data_dir>/photos``, one machine's); ``auto`` is
+    ``database`` on PostgreSQL and ``directory`` on SQLite. ``scanhd photos migrate`` moves the
+    photos when it changes."""
+
+    profile: str = DEFAULT_PROFILE
+    """The sensor profile: the name of a bundled one (``scanhd/profiles/``) or the path of a
+    JSON file of the same shape. It sets the parameters, their levels and rules everywhere: the
+    answers, the checks of feedback and verdicts, the OpenAPI document, the first start."""
+
+    first_start_data: Path | None = None
+    """A data directory (``manifest.jsonl`` and its photos, as ``scanhd train --data`` reads)
+    that the first start trains the first model on and imports into the store, instead of the
+    generated world. The world is labelled for the default profile only, so a profile with other
+    parameters or levels needs this to get a model at first start."""
+
     first_start_world: Literal["default", "small"] = "default"
     """Which generated world the first start trains the default model on (``small``: 486
     samples, for trying things out)."""
+
+    first_start_bundle: Path | None = None
+    """A directory made by ``scanhd bake`` (the Docker image's build stage): the generated world,
+    its embeddings and the default model trained on it, which the first start imports in seconds
+    instead of training. Used only for the generated world it was made for, and only when the
+    encoder and profile match; otherwise the first start trains."""
+
+    train_on_start: bool = False
+    """Train the first start's model here even when ``first_start_bundle`` holds one."""
 
     first_start_encoding: Literal["slots", "projection"] = "slots"
     """How the first start's model encodes a photo and an instruction: ``slots`` reads the
@@ -51,6 +79,11 @@ class Settings(BaseSettings):
 
     workers: int = Field(1, ge=1, le=64)
     """uvicorn worker processes; each loads the active model."""
+
+    run_worker: bool = True
+    """Whether ``scanhd serve`` also starts ``scanhd worker`` (retrains, the checks' reference,
+    the live review triage) as a child it restarts if it dies: one command on one machine. Set
+    false on API replicas when one ``scanhd worker`` runs beside them."""
 
     max_image_bytes: int = Field(10 * 1024 * 1024, ge=1024)
     """Largest accepted photo upload; larger bodies get 413 before they are read."""
@@ -99,7 +132,19 @@ class Settings(BaseSettings):
     minute an item."""
 
     review_live_poll_seconds: float = Field(5.0, gt=0, le=300)
-    """How often each worker decides the flagged live answers of closed five-minute windows."""
+    """How often ``scanhd worker`` decides the flagged live answers of closed five-minute
+    windows."""
+
+    photo_url_secret: SecretStr | None = None
+    """Key of the HMAC that signs the photo links of exported Label Studio tasks. Empty: a
+    random key generated on first need and kept in the database, which every replica shares."""
+
+    photo_url_days: float = Field(7.0, gt=0, le=90)
+    """How long a signed photo link works: a reviewer's working week on one export."""
+
+    labelstudio_origins: str = ""
+    """Comma-separated origins of Label Studio servers (``https://ls.plant:8080``) whose pages
+    may load photos across origins (CORS on the photo route); none by default."""
 
     retrain_tolerance_points: float = Field(0.5, ge=0)
     """Drop of held-out average Exact (points) that always promotes a retrained model."""
@@ -120,8 +165,8 @@ class Settings(BaseSettings):
     to a retrain and lets the takeover time stay short)."""
 
     retrain_takeover_seconds: float = Field(60.0, gt=0, le=3600)
-    """How long after a retrain's last heartbeat the next retrain takes its lease over and
-    marks its job ``abandoned``. At least twice the heartbeat; 60 s is six missed beats, so a
+    """How long after a retrain's last heartbeat the next worker takes its lease over, marks
+    its job ``abandoned`` and runs a retry of it. At least twice the heartbeat; 60 s is six missed beats, so a
     slow commit or a database restart does not take over a live retrain, while a killed one
     blocks retraining for a minute."""
 
@@ -144,6 +189,19 @@ class Settings(BaseSettings):
     def review_session(self) -> timedelta:
         return timedelta(hours=self.review_session_hours)
 
+    def photo_url_key(self) -> str | None:
+        return self.photo_url_secret.get_secret_value() if self.photo_url_secret else None
+
+    def photo_url_lifetime(self) -> timedelta:
+        return timedelta(days=self.photo_url_days)
+
+    def labelstudio_origin_list(self) -> list[str]:
+        return [
+            origin.strip().rstrip("/")
+            for origin in self.labelstudio_origins.split(",")
+            if origin.strip()
+        ]
+
     def retrain_policy(self) -> RetrainPolicy:
         return RetrainPolicy(
             tolerance_points=self.retrain_tolerance_points,
@@ -151,6 +209,15 @@ class Settings(BaseSettings):
             heartbeat=timedelta(seconds=self.retrain_heartbeat_seconds),
             takeover=timedelta(seconds=self.retrain_takeover_seconds),
         )
+
+    def sensor_profile(self) -> SensorProfile:
+        """The configured sensor profile; one that cannot be loaded names this setting."""
+        try:
+            return load_profile(self.profile)
+        except ProfileError as error:
+            raise ProfileError(
+                f"SCANHD_PROFILE={self.profile}", error.field, error.reason
+            ) from error
 
     def resolved_database_url(self) -> str:
         return self.database_url or sqlite_url(self.data_dir / "scanhd.db")

@@ -8,7 +8,8 @@ from fastapi import APIRouter, Query
 from fastapi.responses import Response
 from sqlalchemy import func, select
 
-from app.deps import ReviewerCaller, SessionDep, StateDep
+from app.deps import PhotoReader, ReviewerCaller, SessionDep, StateDep
+from app.photo_response import photo_response
 from app.routers.public import sample_detail, sample_public
 from app.routers.responses import errors
 from app.schemas import MAX_OFFSET, SampleDetail, SamplesPublic
@@ -69,7 +70,7 @@ def read_sample(sample_id: str, session: SessionDep, caller: ReviewerCaller) -> 
 
 @router.get(
     "/{sample_id}/photo",
-    summary="The sample's photo",
+    summary="The sample's photo (a reviewer's key, or a signed link from a task export)",
     response_class=Response,
     responses={
         200: {"content": {"image/jpeg": {"schema": {"type": "string", "format": "binary"}}}},
@@ -77,8 +78,7 @@ def read_sample(sample_id: str, session: SessionDep, caller: ReviewerCaller) -> 
     },
 )
 def read_photo(
-    sample_id: str, session: SessionDep, state: StateDep, caller: ReviewerCaller
+    sample_id: str, session: SessionDep, state: StateDep, reader: PhotoReader
 ) -> Response:
     row = samples.get_sample(session, sample_id)
-    data, media_type = state.photos.read(session, row.photo_sha256)
-    return Response(data, media_type=media_type, headers={"Cache-Control": "private, max-age=3600"})
+    return photo_response(state.photos.open(session, row.photo_sha256, sample_id=row.id))

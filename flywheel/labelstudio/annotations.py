@@ -3,9 +3,12 @@
 Each task's latest annotation that was not cancelled or skipped is read (tasks without one are
 skipped): the decision is ``reject`` when chosen, otherwise ``revise`` when the parameter
 choices or the corrected instruction differ from what the item shows and ``accept`` when they
-do not. Every task is read and checked before any verdict is applied, and the verdicts are
+do not. Every task is read and checked before any verdict is applied (:func:`plan_import`,
+which needs no consistency checks, so a bad file is refused at once), and the verdicts are
 applied in the caller's transaction, so an error in any task (naming it) imports nothing once
-the caller rolls back, as :func:`flywheel.store.database.transaction` does.
+the caller rolls back, as :func:`flywheel.store.database.transaction` does. The tasks of one
+file must come from one export (``data.export_id``): two exports may show the same item as it
+stood at different times.
 """
 
 from __future__ import annotations
@@ -65,6 +68,19 @@ class Annotated:
 
 
 @dataclass(frozen=True)
+class ImportPlan:
+    """Every annotated task with the verdict it means, checked against the store."""
+
+    verdicts: list[tuple[Annotated, VerdictInput]]
+    skipped: int
+
+    @property
+    def revisions(self) -> int:
+        """Verdicts that go through the consistency checks (which need a fitted reference)."""
+        return sum(verdict.decision == "revise" for _, verdict in self.verdicts)
+
+
+@dataclass(frozen=True)
 class ImportSummary:
     decisions: Counter[str]
     requeued: int
@@ -87,11 +103,38 @@ def import_annotations(
 
     ``reviewer`` replaces ``labelstudio:<annotator email or id>`` as who decided.
     """
+    plan = plan_import(session, text, profile=profile, reviewer=reviewer)
+    return apply_import(
+        session,
+        plan,
+        profile=profile,
+        check_sample=check_sample,
+        round_limit=round_limit,
+        lease=lease,
+    )
+
+
+def plan_import(
+    session: Session, text: str, *, profile: SensorProfile, reviewer: str | None = None
+) -> ImportPlan:
+    """Read and check the whole file against the store, changing nothing."""
     annotated, skipped = read_export(text, profile, reviewer)
-    planned = [(entry, _verdict(session, entry, profile)) for entry in annotated]
+    return ImportPlan([(entry, _verdict(session, entry, profile)) for entry in annotated], skipped)
+
+
+def apply_import(
+    session: Session,
+    plan: ImportPlan,
+    *,
+    profile: SensorProfile,
+    check_sample: CheckSample,
+    round_limit: int,
+    lease: timedelta,
+) -> ImportSummary:
+    """Apply a plan's verdicts in ``session``'s transaction."""
     decisions: Counter[str] = Counter()
     requeued = 0
-    for entry, verdict in planned:
+    for entry, verdict in plan.verdicts:
         try:
             queue.claim(session, entry.item_id, entry.reviewer, lease)
             outcome = decide(
@@ -107,7 +150,7 @@ def import_annotations(
             raise AnnotationFileError(f"{entry.task}: {exc}") from exc
         decisions[verdict.decision] += 1
         requeued += outcome.requeued is not None
-    return ImportSummary(decisions, requeued, skipped)
+    return ImportSummary(decisions, requeued, plan.skipped)
 
 
 def read_export(
@@ -125,7 +168,10 @@ def read_export(
         raise AnnotationFileError("the file is not a Label Studio JSON export (a list of tasks)")
     kinds = controls(profile)
     annotated, items = [], set()
+    exports: dict[str, str] = {}
+    """Each export id in the file, with the first task that carries it."""
     for position, task in enumerate(tasks, start=1):
+        _one_export(task, position, exports)
         entry = _read_task(task, position, profile, kinds, reviewer)
         if entry is None:
             continue
@@ -134,6 +180,25 @@ def read_export(
         items.add(entry.item_id)
         annotated.append(entry)
     return annotated, len(tasks) - len(annotated)
+
+
+def _one_export(task: object, position: int, exports: dict[str, str]) -> None:
+    if not isinstance(task, dict):
+        return  # reported by _read_task
+    data = task.get("data")
+    export_id = data.get("export_id") if isinstance(data, dict) else None
+    if not isinstance(export_id, str) or not export_id:
+        raise AnnotationFileError(
+            f"task #{position}: data.export_id is missing; "
+            "import only tasks written by `scanhd labelstudio export`"
+        )
+    exports.setdefault(export_id, f"task #{position}")
+    if len(exports) > 1:
+        (first, first_task), (second, second_task) = exports.items()
+        raise AnnotationFileError(
+            f"the file mixes two ScanHD exports, {first} (from {first_task}) and {second} "
+            f"(from {second_task}); import each export's tasks from a file of its own"
+        )
 
 
 def _task_at(text: str, position: int) -> str:
@@ -266,10 +331,17 @@ def _one_of(choice: str | None, allowed: tuple[str, ...], what: str, task: str) 
 
 
 def _annotator(annotation: Mapping[str, Any], task: str) -> str:
-    """``labelstudio:<email or id>`` of whoever completed the annotation."""
+    """``labelstudio:<email or id>`` of whoever completed the annotation.
+
+    Label Studio exports ``completed_by`` as the user's id, or as the user with the email when
+    the export expands it; ``created_username`` (``"<first> <last> <email>, <id>"``) carries the
+    email either way.
+    """
     author = annotation.get("completed_by")
     if isinstance(author, dict):
         author = author.get("email") or author.get("id")
+    if not isinstance(author, str) or "@" not in author:
+        author = _email_of(annotation.get("created_username"), author) or author
     if isinstance(author, bool) or not isinstance(author, int | str) or author == "":
         raise AnnotationFileError(
             f"{task}: the annotation does not say who completed it; pass --reviewer"
@@ -278,6 +350,17 @@ def _annotator(annotation: Mapping[str, Any], task: str) -> str:
     if len(name) > MAX_REVIEWER_LENGTH:
         raise AnnotationFileError(f"{task}: annotator name longer than {MAX_REVIEWER_LENGTH}")
     return name
+
+
+def _email_of(username: object, user_id: object) -> str | None:
+    """The email in Label Studio's ``created_username`` when it names user ``user_id``."""
+    if not isinstance(username, str) or "," not in username:
+        return None
+    names, _, named_id = username.rpartition(",")
+    email = names.split()[-1] if names.split() else ""
+    if "@" not in email or named_id.strip() != str(user_id):
+        return None
+    return email
 
 
 def _verdict(session: Session, entry: Annotated, profile: SensorProfile) -> VerdictInput:

@@ -22,6 +22,8 @@ from flywheel.review.store_checks import StoreChecker
 from flywheel.store import samples
 from flywheel.store.database import transaction
 from flywheel.store.models import ReviewItem, Sample, Verdict
+from flywheel.store.photo_directory import DirectoryPhotoStore
+from flywheel.store.photo_links import PhotoSigner
 from flywheel.store.photos import PhotoStore
 from scanhd.encoders import build_encoder
 from scanhd.profile import SensorProfile
@@ -30,6 +32,7 @@ from tests.flywheel.store.conftest import sessions as sessions  # the shared dat
 from tests.photos import encoded
 
 PHOTOS_URL = "http://scanhd.test:8000"
+PHOTO_LINK_LIFETIME = timedelta(days=7)
 LEVELS = {
     "sampling_frequency": 500,
     "measurement_range_x": "half",
@@ -73,7 +76,7 @@ def _add_failing_sample(
 
 @pytest.fixture
 def review_queue(sessions: sessionmaker[Session], tmp_path: Path) -> Queue:
-    photos = PhotoStore(tmp_path / "photos")
+    photos = DirectoryPhotoStore(tmp_path / "photos")
     with transaction(sessions) as session:
         doubtful = _add_failing_sample(session, photos, seed=1, score=0.9)
         checked = _add_failing_sample(session, photos, seed=2, score=0.2)
@@ -88,7 +91,8 @@ def export(
     sessions: sessionmaker[Session], profile: SensorProfile, photos: PhotoStore, **options: Any
 ) -> list[dict[str, Any]]:
     with transaction(sessions) as session:
-        links = PhotoLinks(photos, PHOTOS_URL, **options)
+        signer = PhotoSigner.for_service(session, None)
+        links = PhotoLinks(photos, PHOTOS_URL, signer, PHOTO_LINK_LIFETIME, **options)
         return export_tasks(session, profile, links, limit=50).tasks
 
 
@@ -137,7 +141,7 @@ def run_import(
             data,
             profile=profile,
             check_sample=StoreChecker(
-                sessions, build_encoder("lite"), profile, PhotoStore(tempfile.mkdtemp())
+                sessions, build_encoder("lite"), profile, DirectoryPhotoStore(tempfile.mkdtemp())
             ).check_sample,
             round_limit=3,
             lease=timedelta(minutes=5),

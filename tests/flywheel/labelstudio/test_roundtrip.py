@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import json
+import re
 from typing import Any
 
 import pytest
@@ -52,11 +53,13 @@ def test_export_lists_open_items_in_queue_order_with_their_levels(
         review_queue.live,
     ]
     first, _, live = tasks
-    assert first["data"]["photo"] == f"{PHOTOS_URL}/v1/samples/{first['data']['sample_id']}/photo"
+    url, query = first["data"]["photo"].split("?")
+    assert url == f"{PHOTOS_URL}/v1/samples/{first['data']['sample_id']}/photo"
+    assert re.fullmatch(r"expires=\d+&signature=[0-9a-f]{64}", query)
     assert first["data"]["reasons"][0]["reason"] == "slots differ"
     assert "instruction: slots differ" in first["data"]["checks"]
     prediction = first["predictions"][0]
-    assert prediction["model_version"] == "import label"
+    assert first["data"]["prediction_source"] == "import label"
     assert prediction["score"] == pytest.approx(0.1)
     assert {r["from_name"]: r["value"]["choices"] for r in prediction["result"]} == {
         name: [str(level)] for name, level in LEVELS.items()
@@ -65,11 +68,27 @@ def test_export_lists_open_items_in_queue_order_with_their_levels(
     # has no sample URL, so it is inline.
     assert live["data"]["sample_id"] is None
     assert live["data"]["photo"].startswith("data:image/jpeg;base64,")
-    assert live["predictions"][0]["model_version"] == "v1"
+    assert live["data"]["prediction_source"] == "v1"
     assert live["predictions"][0]["score"] == pytest.approx(0.5)
     assert {r["from_name"]: r["value"]["choices"][0] for r in live["predictions"][0]["result"]} == {
         name: str(level) for name, level in ADVICE.items()
     }
+
+
+def test_every_task_of_an_export_has_the_active_model_version_and_the_export_id(
+    sessions: sessionmaker[Session], profile: SensorProfile, review_queue: Queue
+) -> None:
+    # Label Studio pre-fills only the predictions of the project's one model version.
+    first, second = (
+        export(sessions, profile, review_queue.photos),
+        export(sessions, profile, review_queue.photos),
+    )
+    assert {p["model_version"] for task in first for p in task["predictions"]} == {"v1"}
+    assert {t["data"]["prediction_source"] for t in first} == {"import label", "v1"}
+    [first_id], [second_id] = (
+        {task["data"]["export_id"] for task in tasks} for tasks in (first, second)
+    )
+    assert first_id != second_id
 
 
 def test_embedded_photos_are_the_stored_bytes(
@@ -172,7 +191,9 @@ def test_a_corrected_instruction_is_a_revision(
         assert revision.parameters == LEVELS
 
 
-@pytest.mark.parametrize("fault", ["not JSON", "no item id", "level", "unknown item", "decided"])
+@pytest.mark.parametrize(
+    "fault", ["not JSON", "no item id", "no export id", "level", "unknown item", "decided"]
+)
 def test_a_bad_file_names_the_task_and_imports_nothing(
     sessions: sessionmaker[Session], profile: SensorProfile, review_queue: Queue, fault: str
 ) -> None:
@@ -184,6 +205,7 @@ def test_a_bad_file_names_the_task_and_imports_nothing(
         "unknown item": "task #2, item {item}: review item {item} does not exist",
         "decided": "task #2, item {item}: review item {item} is already decided",
         "no item id": "task #2: data.item_id is missing",
+        "no export id": "task #2: data.export_id is missing",
         "not JSON": "task #2: not valid JSON",
     }[fault]
     if fault == "level":
@@ -193,8 +215,11 @@ def test_a_bad_file_names_the_task_and_imports_nothing(
     elif fault == "decided":
         run_import(sessions, profile, json.dumps([annotated(other, keep(other))]))
         second = annotated(other, keep(other))
+    elif fault == "no export id":
+        data_without = {name: value for name, value in other["data"].items() if name != "export_id"}
+        second = annotated({**other, "data": data_without}, keep(other))
     else:
-        second = {"data": {"instruction": "no id"}, "annotations": []}
+        second = {"data": {"export_id": other["data"]["export_id"]}, "annotations": []}
     data = json.dumps([good, second])
     if fault == "not JSON":
         data = json.dumps([good])[:-1] + ', {"data": {"item_id": "abc", "photo": '  # cut off
@@ -205,6 +230,41 @@ def test_a_bad_file_names_the_task_and_imports_nothing(
 
     assert str(error.value).startswith(expected.format(item=second["data"].get("item_id")))
     assert snapshot(sessions) == before
+
+
+def test_a_file_mixing_two_exports_is_refused_naming_both(
+    sessions: sessionmaker[Session], profile: SensorProfile, review_queue: Queue
+) -> None:
+    # The same item exported twice may show different labels; neither export is the truth.
+    older = by_item(export(sessions, profile, review_queue.photos))
+    newer = by_item(export(sessions, profile, review_queue.photos))
+    first, second = older[review_queue.checked], newer[review_queue.doubtful]
+    data = json.dumps([annotated(first, keep(first)), annotated(second, keep(second))])
+    before = snapshot(sessions)
+    with pytest.raises(AnnotationFileError) as error:
+        run_import(sessions, profile, data)
+    message = str(error.value)
+    assert first["data"]["export_id"] in message and second["data"]["export_id"] in message
+    assert "task #2" in message
+    assert snapshot(sessions) == before
+
+
+def test_the_annotators_email_is_recorded_when_the_export_carries_it(
+    sessions: sessionmaker[Session], profile: SensorProfile, review_queue: Queue
+) -> None:
+    # Label Studio's JSON export gives completed_by as the user id and names the user, with
+    # the email, in created_username.
+    tasks = by_item(export(sessions, profile, review_queue.photos))
+    checked, doubtful = tasks[review_queue.checked], tasks[review_queue.doubtful]
+    by_id = annotated(checked, keep(checked), created_username="Ann Lee ann@plant.example, 7")
+    other_user = annotated(doubtful, keep(doubtful), created_username=" bob@plant.example, 9")
+    run_import(sessions, profile, json.dumps([by_id, other_user]))
+    with sessions() as session:
+        reviewers = {v.item_id: v.reviewer for v in session.scalars(select(Verdict))}
+    assert reviewers == {
+        review_queue.checked: "labelstudio:ann@plant.example",
+        review_queue.doubtful: "labelstudio:7",  # the name is of user 9, not of the author
+    }
 
 
 @pytest.mark.parametrize(
