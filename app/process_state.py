@@ -16,7 +16,7 @@ from flywheel.store.database import ensure_at_head, make_engine, session_factory
 from flywheel.store.photos import PhotoStore
 from scanhd.encoders import build_encoder
 from scanhd.encoders.base import Encoder
-from scanhd.profile import SensorProfile, load_profile
+from scanhd.profile import SensorProfile
 
 
 @dataclass(frozen=True)
@@ -36,7 +36,7 @@ def build_process_state(settings: Settings) -> ProcessState:
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     engine = make_engine(settings.resolved_database_url())
     ensure_at_head(engine)
-    profile = load_profile()
+    profile = settings.sensor_profile()
     encoder = build_encoder(
         settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
     )

@@ -22,6 +22,7 @@ class ProfileError(ScanHDError):
         super().__init__(f"{source}: field '{field}': {message}")
         self.source = source
         self.field = field
+        self.reason = message
 
 
 class InvalidConfigurationError(ScanHDError):

@@ -160,7 +160,16 @@ def load_profile(name_or_path: str | Path = DEFAULT_PROFILE) -> SensorProfile:
         return parse_profile(text, str(path))
     bundled = resources.files("scanhd.profiles").joinpath(f"{name_or_path}.json")
     if not bundled.is_file():
-        raise ProfileError(str(name_or_path), "name", "no bundled profile of that name")
+        names = sorted(
+            item.name.removesuffix(".json")
+            for item in resources.files("scanhd.profiles").iterdir()
+            if item.name.endswith(".json")
+        )
+        raise ProfileError(
+            str(name_or_path),
+            "name",
+            f"no bundled profile of that name (bundled: {', '.join(names)}) and no such file",
+        )
     return parse_profile(bundled.read_text(encoding="utf-8"), f"{name_or_path}.json")
 
 

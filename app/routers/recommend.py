@@ -1,4 +1,4 @@
-"""``POST /v1/recommend``: a photo and an instruction in, five scanner parameters out."""
+"""``POST /v1/recommend``: a photo and an instruction in, the scanner parameters out."""
 
 from __future__ import annotations
 
@@ -17,10 +17,11 @@ from starlette.formparsers import MultiPartException
 from app.deps import CellCaller, StateDep
 from app.errors import InvalidRequestError, UnsupportedMediaTypeError
 from app.observability import RECOMMENDATIONS
+from app.openapi import ANSWER_EXAMPLE_REFERENCE
 from app.recommending import RecommendInput
 from app.routers.public import recommendation_public
 from app.routers.responses import errors
-from app.schemas import EXAMPLE_PARAMETERS, RecommendationPublic, RecommendFields, RecommendJSON
+from app.schemas import RecommendationPublic, RecommendFields, RecommendJSON
 
 router = APIRouter(prefix="/v1/recommend", tags=["recommend"])
 
@@ -56,17 +57,6 @@ REQUEST_BODY: dict[str, Any] = {
     }
 }
 
-EXAMPLE_ANSWER = {
-    "recommendation_id": "5f0c3a8e2b9d4c1e8f7a6b5c4d3e2f1a",
-    "model_version": "20261214-181502-3fa1c2d4",
-    "parameters": {
-        name: {"value": value, "scores": {str(value): 0.41}, "margin": 0.12}
-        for name, value in EXAMPLE_PARAMETERS.items()
-    },
-    "review_recommended": False,
-    "latency_ms": 14.2,
-}
-
 
 @router.post(
     "",
@@ -74,7 +64,7 @@ EXAMPLE_ANSWER = {
     summary="Recommend scanner parameters for a photo and an instruction",
     openapi_extra=REQUEST_BODY,
     responses={
-        200: {"content": {"application/json": {"example": EXAMPLE_ANSWER}}},
+        200: {"content": {"application/json": {"examples": {"answer": ANSWER_EXAMPLE_REFERENCE}}}},
         **errors(401, 403, 413, 415, 422, 503),
     },
 )
