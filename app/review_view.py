@@ -6,14 +6,20 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from app.reviewing import ItemRows
-from flywheel.review.verdicts import FeedbackNote, VerdictInput, recommended_levels
+from sqlalchemy.orm import Session
+
+from app.reviewing import ItemRows, item_rows
+from flywheel.review.groups import ReviewGroup
+from flywheel.review.verdicts import FeedbackNote, VerdictInput, ViewVerdict, recommended_levels
 from flywheel.store.keys import Caller
 from flywheel.store.models import utc_now
 from scanhd.profile import Level, ParameterSpec, SensorProfile
 
 PARAMETER_FIELD = "parameter."
 """Form fields of the revise form are ``parameter.<name>``, one select per parameter."""
+
+VIEW_FIELD = "view."
+"""Form fields of a key's verdict are ``view.<item id>``: that view's own decision, if any."""
 
 
 @dataclass(frozen=True)
@@ -67,6 +73,39 @@ def item_view(rows: ItemRows, profile: SensorProfile, caller: Caller) -> ItemVie
     )
     instruction = (suggestion or {}).get("instruction") or rows.subject.instruction
     return ItemView(rows, parameters, suggestion, instruction, held)
+
+
+@dataclass(frozen=True)
+class GroupView:
+    """A key's undecided views, each as the item page shows it."""
+
+    group: ReviewGroup
+    views: list[ItemView]
+
+    @property
+    def held_by_caller(self) -> bool:
+        return all(view.held_by_caller for view in self.views)
+
+
+def group_view(
+    session: Session, group: ReviewGroup, profile: SensorProfile, caller: Caller
+) -> GroupView:
+    views = [item_view(item_rows(session, item), profile, caller) for item in group.items]
+    return GroupView(group, views)
+
+
+def group_verdict_from_form(
+    form: Mapping[str, str], view: GroupView, profile: SensorProfile
+) -> tuple[VerdictInput, list[ViewVerdict]]:
+    """The key's verdict (a revision against its first view's label) and the views whose
+    ``view.<item id>`` field asks for another decision, with the same feedback."""
+    verdict = verdict_from_form(form, view.views[0].rows, profile)
+    exceptions = [
+        ViewVerdict(name.removeprefix(VIEW_FIELD), VerdictInput(value, feedback=verdict.feedback))
+        for name, value in form.items()
+        if name.startswith(VIEW_FIELD) and value
+    ]
+    return verdict, exceptions
 
 
 def verdict_from_form(

@@ -3,20 +3,24 @@ as the JSON review API, signed in with an API key once and then by a server-side
 
 from __future__ import annotations
 
-from collections.abc import Callable, Coroutine
+from collections import Counter
+from collections.abc import Callable, Coroutine, Mapping
+from functools import partial
 from pathlib import Path
 from typing import Annotated, Any
+from urllib.parse import quote, urlencode
 
 from fastapi import APIRouter, Depends, Form, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, RedirectResponse, Response
 from fastapi.routing import APIRoute
 from fastapi.templating import Jinja2Templates
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.deps import SessionDep, StateDep
 from app.errors import status_of
+from app.photo_response import photo_response
 from app.review_session import (
     SignInRequired,
     end_session,
@@ -26,21 +30,30 @@ from app.review_session import (
     sign_in,
     start_session,
 )
-from app.review_view import PARAMETER_FIELD, item_view, verdict_from_form
-from app.reviewing import deciding, item_rows
+from app.review_view import (
+    PARAMETER_FIELD,
+    VIEW_FIELD,
+    group_verdict_from_form,
+    group_view,
+    item_view,
+    verdict_from_form,
+)
+from app.reviewing import accepting, deciding, deciding_group, item_rows
 from app.state import ServiceState
 from app.storable import storable_form
 from flywheel.errors import AuthenticationError, PermissionDeniedError
-from flywheel.review import queue
+from flywheel.review import groups, queue
 from flywheel.review.verdicts import CRITERIA
 from flywheel.store.database import transaction
 from flywheel.store.keys import Caller
-from flywheel.store.models import ReviewItem, Sample, Verdict, utc_now
+from flywheel.store.models import ReviewItem, Sample, Verdict
 from scanhd.errors import ScanHDError
 
 PACKAGE = Path(__file__).resolve().parent.parent
 templates = Jinja2Templates(directory=PACKAGE / "templates")
-templates.env.globals.update(criteria=CRITERIA, parameter_field=PARAMETER_FIELD)
+templates.env.globals.update(
+    criteria=CRITERIA, parameter_field=PARAMETER_FIELD, view_field=VIEW_FIELD
+)
 
 
 class PageRoute(APIRoute):
@@ -125,26 +138,100 @@ def sign_out(request: Request, state: StateDep) -> Response:
     return response
 
 
+FILTER_FIELDS = ("source", "criterion", "object_id", "cell_id")
+"""The queue's filters, as query parameters of the queue and fields of its bulk accept form."""
+
+
+def queue_filter(fields: Mapping[str, str]) -> groups.QueueFilter:
+    """The filter the fields set; an empty field (a form's "any") sets nothing."""
+    values = {name: (fields.get(name) or "").strip() or None for name in FILTER_FIELDS}
+    return groups.QueueFilter(**values)
+
+
 @router.get("")
 def queue_page(
-    request: Request, session: SessionDep, caller: PageCaller, decided: str | None = None
+    request: Request,
+    session: SessionDep,
+    caller: PageCaller,
+    sort: str = "priority",
+    decided: str | None = None,
+    decided_key: str | None = None,
+    accepted: int | None = None,
 ) -> Response:
-    listing = queue.list_queue(session, limit=200)
-    claimed = session.scalars(
-        select(ReviewItem)
-        .where(ReviewItem.status == "claimed", ReviewItem.lease_expires_at >= utc_now())
-        .order_by(ReviewItem.lease_expires_at)
-    ).all()
+    """Keys waiting for a reviewer, each once; a key of one view opens its item page."""
+    selection = queue_filter(request.query_params)
+    listing = groups.list_groups(session, selection, sort=sort, limit=200)
     return page(
         request,
         "queue.html",
         {
-            "waiting": [item_rows(session, item) for item in listing.items],
+            "waiting": [(group, item_rows(session, group.items[0])) for group in listing.groups],
             "count": listing.count,
-            "claimed": [item_rows(session, item) for item in claimed],
+            "claimed": [
+                (group, item_rows(session, group.items[0]))
+                for group in groups.claimed_groups(session)
+            ],
+            "selection": selection,
+            "sort": sort,
+            "sorts": groups.SORTS,
+            "sources": tuple(queue.PRIORITY),
             "decided": _last_verdict(session, decided),
+            "decided_key": _last_group_verdicts(session, decided_key),
+            "accepted": accepted,
         },
     )
+
+
+@router.post("/accept")
+async def accept_selection(request: Request, state: StateDep, caller: PageCaller) -> Response:
+    """Accept every claimable key the queue's filters select (the queue's bulk accept form)."""
+    form = {name: value for name, value in (await request.form()).items() if isinstance(value, str)}
+    selection = queue_filter(form)
+    outcome = await run_in_threadpool(accepting, state, selection, caller.name)
+    shown = {name: getattr(selection, name) for name in FILTER_FIELDS if getattr(selection, name)}
+    return see_other(f"/review?{urlencode({**shown, 'accepted': sum(outcome.accepted.values())})}")
+
+
+@router.get("/groups/{key}")
+def group_page(request: Request, state: StateDep, key: str, caller: PageCaller) -> Response:
+    return render_group(request, state, key, caller)
+
+
+@router.post("/groups/{key}/claim")
+def claim_group(request: Request, state: StateDep, key: str, caller: PageCaller) -> Response:
+    def claim() -> None:
+        with transaction(state.sessions) as session:
+            groups.claim_group(session, key, caller.name, state.settings.review_lease())
+
+    refused = partial(render_group, request, state, key, caller)
+    return act(claim, f"/review/groups/{quote(key, safe='')}", refused)
+
+
+@router.post("/groups/{key}/release")
+def release_group(request: Request, state: StateDep, key: str, caller: PageCaller) -> Response:
+    def release() -> None:
+        with transaction(state.sessions) as session:
+            groups.release_group(session, key, caller.name)
+
+    return act(release, "/review", partial(render_group, request, state, key, caller))
+
+
+@router.post("/groups/{key}/verdict")
+async def submit_group_verdict(
+    request: Request, state: StateDep, key: str, caller: PageCaller
+) -> Response:
+    form = {name: value for name, value in (await request.form()).items() if isinstance(value, str)}
+
+    def decide() -> None:
+        with state.sessions() as session:
+            view = group_view(session, groups.get_group(session, key), state.profile, caller)
+        verdict, exceptions = group_verdict_from_form(form, view, state.profile)
+        with deciding_group(state, key, caller.name, verdict, exceptions):
+            pass
+
+    then = f"/review?{urlencode({'decided_key': key})}"
+    refused = partial(render_group, request, state, key, caller)
+    return await run_in_threadpool(act, decide, then, refused)
 
 
 @router.get("/items/{item_id}")
@@ -155,8 +242,8 @@ def item_page(request: Request, state: StateDep, item_id: str, caller: PageCalle
 @router.get("/items/{item_id}/photo")
 def item_photo(state: StateDep, session: SessionDep, item_id: str, caller: PageCaller) -> Response:
     rows = item_rows(session, queue.get_item(session, item_id))
-    data, media_type = state.photos.read(session, rows.subject.photo_sha256)
-    return Response(data, media_type=media_type, headers={"Cache-Control": "private, max-age=3600"})
+    subject = rows.subject
+    return photo_response(state.photos.open(session, subject.photo_sha256, sample_id=subject.id))
 
 
 @router.post("/items/{item_id}/claim")
@@ -165,7 +252,8 @@ def claim_item(request: Request, state: StateDep, item_id: str, caller: PageCall
         with transaction(state.sessions) as session:
             queue.claim(session, item_id, caller.name, state.settings.review_lease())
 
-    return act(request, state, item_id, caller, claim, f"/review/items/{item_id}")
+    refused = partial(render_item, request, state, item_id, caller)
+    return act(claim, f"/review/items/{item_id}", refused)
 
 
 @router.post("/items/{item_id}/release")
@@ -174,7 +262,7 @@ def release_item(request: Request, state: StateDep, item_id: str, caller: PageCa
         with transaction(state.sessions) as session:
             queue.release(session, item_id, caller.name)
 
-    return act(request, state, item_id, caller, release, "/review")
+    return act(release, "/review", partial(render_item, request, state, item_id, caller))
 
 
 @router.post("/items/{item_id}/verdict")
@@ -190,25 +278,20 @@ async def submit_verdict(
             pass
 
     then = f"/review?decided={item_id}"
-    return await run_in_threadpool(act, request, state, item_id, caller, decide, then)
+    refused = partial(render_item, request, state, item_id, caller)
+    return await run_in_threadpool(act, decide, then, refused)
 
 
-def act(
-    request: Request,
-    state: ServiceState,
-    item_id: str,
-    caller: Caller,
-    action: Callable[[], None],
-    then: str,
-) -> Response:
-    """Run an action and redirect to ``then``; a refusal shows the item with the reason."""
+def act(action: Callable[[], None], then: str, refused: Callable[[str, int], Response]) -> Response:
+    """Run an action and redirect to ``then``; a refusal shows the item or key with the reason
+    (``refused(reason, status)``)."""
     try:
         action()
     except ScanHDError as exc:
         status, _ = status_of(exc)
         if status >= 500 or status == 404:
             raise
-        return render_item(request, state, item_id, caller, error=str(exc), status_code=status)
+        return refused(str(exc), status)
     return see_other(then)
 
 
@@ -217,7 +300,6 @@ def render_item(
     state: ServiceState,
     item_id: str,
     caller: Caller,
-    *,
     error: str | None = None,
     status_code: int = 200,
 ) -> Response:
@@ -226,6 +308,34 @@ def render_item(
             item_rows(session, queue.get_item(session, item_id)), state.profile, caller
         )
         return page(request, "item.html", {"view": view, "error": error}, status_code)
+
+
+def render_group(
+    request: Request,
+    state: ServiceState,
+    key: str,
+    caller: Caller,
+    error: str | None = None,
+    status_code: int = 200,
+) -> Response:
+    with state.sessions() as session:
+        view = group_view(session, groups.get_group(session, key), state.profile, caller)
+        return page(request, "group.html", {"view": view, "error": error}, status_code)
+
+
+def _last_group_verdicts(session: Session, key: str | None) -> tuple[str, Counter[str]] | None:
+    """How many views of ``key`` the verdict just given decided each way, for the notice."""
+    if key is None:
+        return None
+    closed = (
+        select(func.max(ReviewItem.closed_at)).where(ReviewItem.group_key == key).scalar_subquery()
+    )
+    decisions = session.scalars(
+        select(Verdict.decision)
+        .join(ReviewItem, ReviewItem.id == Verdict.item_id)
+        .where(ReviewItem.group_key == key, ReviewItem.closed_at == closed)
+    ).all()
+    return (key, Counter(decisions)) if decisions else None
 
 
 def _last_verdict(session: Session, item_id: str | None) -> tuple[Verdict, Sample | None] | None:
