@@ -45,6 +45,8 @@ RETRAIN_LEASE = "retrain"
 Kind = Literal["incremental", "full"]
 Shares = NDArray[np.float64]
 """Per held-out sample, the percentage of its parameters answered right ``(n,)``."""
+Right = NDArray[np.bool_]
+"""Per held-out sample and parameter, whether the answer was right ``(n, P)``."""
 
 
 @dataclass(frozen=True)
@@ -204,8 +206,9 @@ class Retrainer:
                 False,
                 None,
             )
-        before = self._right(parent.recommender, holdout)
-        after = self._right(candidate, holdout)
+        right_before = self._right(parent.recommender, holdout)
+        right_after = self._right(candidate, holdout)
+        before, after = _shares(right_before), _shares(right_after)
         allowed = allowed_drop(before, after, self._policy, holdout.keys)
         promoted = _percent(after) >= _percent(before) - allowed
         metrics = {
@@ -214,6 +217,10 @@ class Retrainer:
                 "parent": _percent(before),
                 "candidate": _percent(after),
                 "allowed_drop": round(allowed, 3),
+                "exact": {
+                    "parent": self._exact_by_parameter(right_before),
+                    "candidate": self._exact_by_parameter(right_after),
+                },
             },
             "changes": changes,
             "kind": kind,
@@ -341,16 +348,22 @@ class Retrainer:
             [row.key for row in rows],
         )
 
-    def _right(self, recommender: ScanHDRecommender, holdout: Batch) -> Shares:
-        """Per held-out sample, the percentage of its parameters answered right ``(n,)``.
-
-        Their mean is the average Exact over parameters.
-        """
+    def _right(self, recommender: ScanHDRecommender, holdout: Batch) -> Right:
+        """Per held-out sample and parameter, whether the answer was right ``(n, P)``."""
         if not len(holdout):
-            return np.zeros(0)
-        predicted = recommender.predict(holdout.images, holdout.texts)
-        right: Shares = 100.0 * (predicted == holdout.targets).mean(axis=1)
+            return np.zeros((0, len(self._profile.parameters)), dtype=np.bool_)
+        right: Right = recommender.predict(holdout.images, holdout.texts) == holdout.targets
         return right
+
+    def _exact_by_parameter(self, right: Right) -> dict[str, float]:
+        """Each parameter's held-out Exact in percent (empty without held-out samples)."""
+        if not len(right):
+            return {}
+        exact = 100.0 * right.mean(axis=0)
+        return {
+            name: round(float(share), 3)
+            for name, share in zip(self._profile.names, exact, strict=True)
+        }
 
 
 def allowed_drop(
@@ -395,6 +408,13 @@ def _abandon_running(session: Session, by_job: str) -> None:
         logger.warning("retrain job %s abandoned: %s", job.id, reason)
         job.status, job.finished_at = "abandoned", now
         job.report = {**job.report, "abandoned": {"at": now.isoformat(), "reason": reason}}
+
+
+def _shares(right: Right) -> Shares:
+    """Per sample, the percentage of its parameters answered right; their mean is the average
+    Exact over parameters."""
+    shares: Shares = 100.0 * right.mean(axis=1)
+    return shares
 
 
 def _percent(right: Shares) -> float:
