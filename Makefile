@@ -1,11 +1,12 @@
 # Every target installs what it needs into .venv first, so each works on a fresh machine.
 VENV ?= .venv
+LABEL_STUDIO_VENV ?= .venv-labelstudio
 PY := $(VENV)/bin/python
 SCANHD := $(VENV)/bin/scanhd
 export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
 
-.PHONY: install test lint serve train evaluate bench chaos clean
+.PHONY: install label-studio test lint serve train evaluate bench chaos smoke-test clean
 
 $(VENV)/.installed: pyproject.toml tests/labelstudio-requirements.txt
 	python3 -m venv $(VENV)
@@ -17,7 +18,15 @@ $(VENV)/.installed: pyproject.toml tests/labelstudio-requirements.txt
 
 install: $(VENV)/.installed
 
-test: install
+# A real Label Studio server for the interop test, in a venv of its own.
+$(LABEL_STUDIO_VENV)/.installed: tests/label-studio-server-requirements.txt
+	python3 -m venv $(LABEL_STUDIO_VENV)
+	$(LABEL_STUDIO_VENV)/bin/python -m pip install --quiet -r tests/label-studio-server-requirements.txt
+	touch $@
+
+label-studio: $(LABEL_STUDIO_VENV)/.installed
+
+test: install label-studio
 	$(PY) -m pytest
 
 lint: install
@@ -26,7 +35,7 @@ lint: install
 	$(VENV)/bin/mypy
 
 clean:
-	rm -rf $(VENV) var
+	rm -rf $(VENV) $(LABEL_STUDIO_VENV) var
 
 # The main job: migrate, train and activate a default model on first start, serve on 127.0.0.1:8000.
 serve: install
@@ -48,3 +57,8 @@ bench: install
 # Faults under load (kill -9, PostgreSQL stopped, photo disk full); needs root, not run by CI.
 chaos: install
 	$(PY) -m benchmarks.chaos
+
+# Build the image with podman and smoke-test it (15-25 min, needs root; see docker/smoke-test
+# for its settings); not run by CI.
+smoke-test:
+	docker/smoke-test
