@@ -3,6 +3,8 @@ verdict per key with per-view exceptions, bad view lists refused by name, bulk a
 
 from __future__ import annotations
 
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from sqlalchemy import select
@@ -102,6 +104,27 @@ def test_a_view_list_naming_a_view_of_another_key_is_a_422_naming_it(service: Se
     )
     assert service.count(Verdict) == 0
     assert item_statuses(service, [*views, stranger]) == ["claimed", "claimed", "open"]
+
+
+def test_two_group_verdicts_sent_at_once_get_one_409(service: Service) -> None:
+    views = queue_key(service, "k0001-board", 3)
+    reviewer = service.headers("reviewer")
+    assert service.client.post("/v1/review/groups/k0001-board/claim", headers=reviewer).is_success
+    barrier = threading.Barrier(2)
+
+    def send(decision: str) -> Any:
+        barrier.wait()
+        return service.client.post(
+            "/v1/review/groups/k0001-board/verdict", json={"decision": decision}, headers=reviewer
+        )
+
+    with ThreadPoolExecutor(2) as pool:
+        answers = list(pool.map(send, ["accept", "reject"]))
+    assert sorted(answer.status_code for answer in answers) == [200, 409], [a.text for a in answers]
+    [refused] = [answer for answer in answers if answer.status_code == 409]
+    assert "already decided" in refused.json()["error"]["message"]
+    assert service.count(Verdict) == 3
+    assert item_statuses(service, views) == ["done"] * 3
 
 
 def test_bulk_accept_writes_the_audit_rows_of_single_verdicts_and_needs_a_filter(
