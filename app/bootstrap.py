@@ -6,49 +6,64 @@ starts; every step is skipped when already done, so later starts only check.
 
 from __future__ import annotations
 
+import os
+import shutil
 import sys
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.photo_storage import build_photo_store
 from app.settings import Settings
 from flywheel.importing import import_dataset, training_rows
-from flywheel.models import train_model
+from flywheel.models import TrainedModel, train_model
 from flywheel.review.store_checks import StoreChecker
 from flywheel.store import keys, versions
 from flywheel.store.database import make_engine, session_factory, transaction, upgrade
 from flywheel.synth.world import default_world
-from scanhd.dataset import read_dataset
+from scanhd import artifact
+from scanhd.dataset import Dataset, read_dataset
 from scanhd.encoders import build_encoder
+from scanhd.encoders.base import Encoder
 from scanhd.encoders.cache import EmbeddingCache
-from scanhd.profile import load_profile
+from scanhd.errors import ArtifactError, ScanHDError
+from scanhd.profile import DEFAULT_PROFILE, SensorProfile, load_profile
 from scanhd.training import TrainingConfig
 
+EMBEDDINGS = "embeddings"
 DEFAULT_MODEL_NOTE = "default model, trained on the default world at first start"
+
+
+class DataDirectoryError(ScanHDError):
+    """The data directory cannot be created or written by this process."""
 
 
 @dataclass(frozen=True)
 class Prepared:
-    active_version: str
+    active_version: str | None
+    """``None`` when the first start had nothing to train on for the configured profile."""
     trained: bool
     admin_key: str | None
     """The plain admin key when this start created it (shown once, never stored)."""
 
 
 def prepare(settings: Settings, *, progress: bool = True) -> Prepared:
-    """Migrate, train and activate a default model if none is active, create an admin key."""
+    """Migrate, train and activate a first model if none is active, create an admin key."""
+    profile = settings.sensor_profile()  # a bad SCANHD_PROFILE stops the start before anything
     url = settings.resolved_database_url()
-    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    ensure_writable(settings.data_dir)
     upgrade(url)
     engine = make_engine(url)
     sessions = session_factory(engine)
     try:
         with sessions() as session:
             active = versions.active_version(session)
-        trained = active is None
+        trained = False
         if active is None:
-            active = _train_default(settings, sessions, progress)
+            active = _train_first(settings, profile, sessions, progress)
+            trained = active is not None
         admin_key = None
         with transaction(sessions) as session:
             if not keys.has_admin(session):
@@ -58,27 +73,73 @@ def prepare(settings: Settings, *, progress: bool = True) -> Prepared:
     return Prepared(active, trained, admin_key)
 
 
-def _train_default(settings: Settings, sessions: sessionmaker[Session], progress: bool) -> str:
-    """Train on the default world's training keys, activate, and import the world into the store.
+def _train_first(
+    settings: Settings, profile: SensorProfile, sessions: sessionmaker[Session], progress: bool
+) -> str | None:
+    """Train the first model on ``SCANHD_FIRST_START_DATA`` or, when it is not set, on the
+    generated world, which is labelled in the default profile's parameters and levels only: for
+    a profile with others there is nothing to train on, and the service starts without a model.
+    """
+    if settings.first_start_data is not None:
+        print(
+            f"no active model: training the first model on {settings.first_start_data}",
+            file=sys.stderr,
+        )
+        dataset = read_dataset(settings.first_start_data, profile)
+        note = f"first model, trained on {settings.first_start_data} at first start"
+        return _train(settings, profile, sessions, dataset, "import", note, progress)
+    if profile.fingerprint()["parameters"] != load_profile().fingerprint()["parameters"]:
+        print(
+            f"no active model, and the generated world is labelled for the {DEFAULT_PROFILE} "
+            f"profile, not for {profile.name}: set SCANHD_FIRST_START_DATA to a data directory "
+            "labelled for it and start again (until then /readyz answers 503)",
+            file=sys.stderr,
+        )
+        return None
+    baked = _baked_model_file(settings)
+    if baked is None:
+        print(
+            f"no active model: training the default model on the {settings.first_start_world} "
+            "world",
+            file=sys.stderr,
+        )
+    world_root = settings.data_dir if baked is None else baked.parent
+    dataset = read_dataset(default_world(world_root, settings.first_start_world), profile)
+    return _train(
+        settings, profile, sessions, dataset, "world", DEFAULT_MODEL_NOTE, progress, baked
+    )
+
+
+def _train(
+    settings: Settings,
+    profile: SensorProfile,
+    sessions: sessionmaker[Session],
+    dataset: Dataset,
+    provenance: str,
+    note: str,
+    progress: bool,
+    baked: Path | None = None,
+) -> str:
+    """Train on the dataset's training keys (or take the ``baked`` model file trained on them
+    by :func:`bake`), activate, and import the dataset into the store.
 
     The held-out keys (the share the store keeps to score retrained candidates) are left out of
     training, so the promotion test of later retrains measures unseen keys.
     """
-    print(
-        f"no active model: training the default model on the {settings.first_start_world} world",
-        file=sys.stderr,
-    )
-    profile = load_profile()
-    dataset = read_dataset(default_world(settings.data_dir, settings.first_start_world), profile)
     encoder = build_encoder(
         settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
     )
-    cache = EmbeddingCache(settings.data_dir / "embeddings", encoder)
-    training = dataset.subset(training_rows(dataset.column("key")))
-    config = TrainingConfig(encoding=settings.first_start_encoding)
-    model = train_model(training, profile, encoder, cache, config, progress=progress)
+    model = None if baked is None else _load_baked(baked, encoder, profile)
+    if model is not None and baked is not None:
+        # The bundle's embeddings of every photo and instruction: the import computes none.
+        shutil.copytree(
+            baked.parent / EMBEDDINGS, settings.data_dir / EMBEDDINGS, dirs_exist_ok=True
+        )
+    cache = EmbeddingCache(settings.data_dir / EMBEDDINGS, encoder)
+    if model is None:
+        model = _train_on_training_keys(settings, dataset, profile, encoder, cache, progress)
     with transaction(sessions) as session:
-        versions.add_version(session, model.to_bytes(), model.manifest, note=DEFAULT_MODEL_NOTE)
+        versions.add_version(session, model.to_bytes(), model.manifest, note=note)
         versions.set_active(session, model.version, "first start")
     print(
         f"model {model.version} active (validation average Exact {model.validation_exact:.1f}%)",
@@ -91,15 +152,89 @@ def _train_default(settings: Settings, sessions: sessionmaker[Session], progress
         photos,
         dataset,
         cache.embed_images([sample.image for sample in dataset], progress=progress),
-        provenance="world",
+        provenance=provenance,
         actor="first start",
         check=checker.check_batch,
         learned_by=model.version,
         progress=progress,
     )
     print(
-        f"default world in the store: {summary.canonical} canonical, {summary.needs_review} "
+        f"the training data in the store: {summary.canonical} canonical, {summary.needs_review} "
         f"queued for review, {summary.holdout} held out",
         file=sys.stderr,
     )
     return model.version
+
+
+def _train_on_training_keys(
+    settings: Settings,
+    dataset: Dataset,
+    profile: SensorProfile,
+    encoder: Encoder,
+    cache: EmbeddingCache,
+    progress: bool,
+) -> TrainedModel:
+    training = dataset.subset(training_rows(dataset.column("key")))
+    config = TrainingConfig(encoding=settings.first_start_encoding)
+    return train_model(training, profile, encoder, cache, config, progress=progress)
+
+
+def bake(settings: Settings, bundle: Path, *, progress: bool = True) -> TrainedModel:
+    """Train the first start's default model ahead of time into ``bundle`` (the image's build
+    stage does): the generated world, the embeddings of all its photos and instructions, and the
+    model artifact. A first start given the bundle (``SCANHD_FIRST_START_BUNDLE``) imports them
+    in seconds instead of training for minutes."""
+    profile = settings.sensor_profile()
+    dataset = read_dataset(default_world(bundle, settings.first_start_world), profile)
+    encoder = build_encoder(
+        settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
+    )
+    cache = EmbeddingCache(bundle / EMBEDDINGS, encoder)
+    model = _train_on_training_keys(settings, dataset, profile, encoder, cache, progress)
+    # The first start stores every photo's embedding, the held-out ones' too.
+    cache.embed_images([sample.image for sample in dataset], progress=progress)
+    artifact.save(_bundle_model(bundle, settings), model.recommender, model.manifest)
+    return model
+
+
+def _baked_model_file(settings: Settings) -> Path | None:
+    """The bundle's model of the configured world, unless there is none or the first start is
+    asked to train (``SCANHD_TRAIN_ON_START``)."""
+    if settings.first_start_bundle is None or settings.train_on_start:
+        return None
+    path = _bundle_model(settings.first_start_bundle, settings)
+    if not path.is_file():
+        print(f"no baked model {path}", file=sys.stderr)
+        return None
+    return path
+
+
+def _load_baked(path: Path, encoder: Encoder, profile: SensorProfile) -> TrainedModel | None:
+    """The baked model, or ``None`` (and why) when it was made by another encoder or profile."""
+    try:
+        baked = artifact.load(path, encoder_fingerprint=encoder.fingerprint(), profile=profile)
+    except ArtifactError as error:
+        print(f"baked model not used, training instead: {error}", file=sys.stderr)
+        return None
+    print(f"no active model: importing the baked model {baked.version}", file=sys.stderr)
+    return TrainedModel(baked.recommender, baked.manifest)
+
+
+def _bundle_model(bundle: Path, settings: Settings) -> Path:
+    return bundle / f"{settings.first_start_world}.scanhd"
+
+
+def ensure_writable(data_dir: Path) -> None:
+    """Create the data directory and prove this process can write in it, so that a volume owned
+    by another user stops the start with the fix instead of a database error in a migration."""
+    try:
+        data_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=data_dir):
+            pass
+    except OSError as error:
+        uid = os.getuid()
+        path = data_dir.resolve()
+        raise DataDirectoryError(
+            f"data directory {path} is not writable by uid {uid} ({error.strerror}); "
+            f"give it to that user, e.g. chown -R {uid} {path}"
+        ) from error

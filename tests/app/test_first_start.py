@@ -7,16 +7,19 @@ import json
 from pathlib import Path
 
 import pytest
+from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
 from app.bootstrap import prepare
 from app.cli import main
+from app.main import create_app
 from app.settings import Settings
 from flywheel.store import versions
 from flywheel.store.database import make_engine, session_factory
 from flywheel.store.models import ApiKey, Contribution, ReviewItem, Sample
 from scanhd.dataset import read_dataset
 from scanhd.profile import load_profile
+from tests.app.conftest import LINE_SCANNER
 
 
 @pytest.fixture
@@ -99,3 +102,49 @@ def test_import_refuses_a_broken_manifest_and_stores_nothing(
     with session_factory(engine)() as session:
         assert session.scalar(select(func.count()).select_from(Sample)) == 0
     engine.dispose()
+
+
+def test_a_profile_the_world_does_not_fit_starts_without_a_model(
+    blank_database: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    settings = Settings(
+        data_dir=tmp_path / "data", database_url=blank_database, profile=str(LINE_SCANNER)
+    )
+    prepared = prepare(settings, progress=False)
+    assert prepared.active_version is None and not prepared.trained
+    assert prepared.admin_key is not None
+    assert "set SCANHD_FIRST_START_DATA" in capsys.readouterr().err
+    assert not (tmp_path / "data" / "world").exists()  # no world generated for nothing
+    engine = make_engine(blank_database)
+    with session_factory(engine)() as session:
+        assert versions.list_versions(session) == []
+    engine.dispose()
+    with TestClient(create_app(settings)) as client:  # the service starts, unready
+        ready = client.get("/readyz")
+    assert ready.status_code == 503, ready.text
+    assert ready.json()["error"]["code"] == "model_unavailable"
+
+
+@pytest.mark.slow
+def test_first_start_trains_on_the_configured_data_in_the_configured_profile(
+    service_dir: Path, line_scanner_world: Path
+) -> None:
+    settings = Settings(
+        data_dir=service_dir, profile=str(LINE_SCANNER), first_start_data=line_scanner_world
+    )
+    prepared = prepare(settings, progress=False)
+    assert prepared.trained and prepared.active_version is not None
+    assert not (service_dir / "world" / "default").exists()
+    engine = make_engine(settings.resolved_database_url())
+    with session_factory(engine)() as session:
+        model = versions.get_version(session, prepared.active_version)
+        provenance = dict(
+            session.execute(
+                select(Sample.provenance, func.count()).group_by(Sample.provenance)
+            ).all()
+        )
+    engine.dispose()
+    assert model.profile_name == load_profile(LINE_SCANNER).name
+    assert provenance == {
+        "import": len(read_dataset(line_scanner_world, load_profile(LINE_SCANNER)))
+    }
