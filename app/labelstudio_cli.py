@@ -17,7 +17,6 @@ from flywheel.store.database import transaction
 from flywheel.store.photo_links import PhotoSigner
 from flywheel.store.photos import _write_atomically
 from scanhd.encoders import build_encoder
-from scanhd.profile import load_profile
 
 DEFAULT_EXPORT_LIMIT = 1000
 
@@ -50,7 +49,7 @@ def _export(arguments: argparse.Namespace) -> None:
     if arguments.limit < 1:
         raise CommandError("--limit must be at least 1")
     settings = command_settings()
-    profile = load_profile()
+    profile = settings.sensor_profile()
     with _session() as session:
         photos = PhotoLinks(
             build_photo_store(settings, session.get_bind().engine),
@@ -76,7 +75,7 @@ def _import(arguments: argparse.Namespace) -> None:
     except (OSError, UnicodeDecodeError) as exc:
         raise CommandError(f"{arguments.annotations}: cannot be read ({exc})") from exc
     settings = command_settings()
-    profile = load_profile()
+    profile = settings.sensor_profile()
     with database_sessions() as sessions:
         with sessions() as session:  # the whole file checked first: a bad one waits for nothing
             plan = plan_import(session, text, profile=profile, reviewer=arguments.reviewer)

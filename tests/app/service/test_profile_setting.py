@@ -1,4 +1,5 @@
-"""``SCANHD_PROFILE``: another sensor through the HTTP API, with a model trained on its profile.
+"""``SCANHD_PROFILE``: another sensor through the HTTP API, with a model trained on its profile,
+and through the commands.
 
 The line scanner (``tests/app/profiles/line-scanner.json``) has four parameters with other names
 and levels; ``exposure_time`` is one of them, with levels the default profile does not have.
@@ -142,3 +143,17 @@ def test_an_unusable_profile_stops_the_start_with_one_line(
     assert lines[0].startswith(f"scanhd: error: SCANHD_PROFILE={value}: field '")
     assert problem in lines[0]
     assert not (tmp_path / "data").exists()  # stopped before migrating anything
+
+
+def test_the_commands_follow_the_configured_profile(
+    backend: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("SCANHD_DATABASE_URL", backend)
+    monkeypatch.setenv("SCANHD_DATA_DIR", str(tmp_path / "data"))
+    monkeypatch.setenv("SCANHD_PROFILE", str(LINE_SCANNER))
+    config = tmp_path / "config.xml"
+    arguments = ["--out", str(tmp_path / "tasks.json"), "--config", str(config)]
+    assert main(["labelstudio", "export", *arguments]) == 0
+    labelling = config.read_text(encoding="utf-8")
+    assert all(name in labelling for name in LINE_SCANNER_CONFIGURATION)
+    assert "cmos_dynamic_range" not in labelling
