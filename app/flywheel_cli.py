@@ -23,7 +23,6 @@ from flywheel.store.photos import EXTENSIONS
 from scanhd.dataset import MANIFEST, SLOT_FIELDS, read_dataset
 from scanhd.encoders import build_encoder
 from scanhd.encoders.cache import EmbeddingCache
-from scanhd.profile import load_profile
 
 UNKNOWN = "unknown"
 """Written for manifest fields a sample does not know (feedback photos name no object)."""
@@ -58,7 +57,7 @@ def _retrain(arguments: argparse.Namespace) -> None:
         retrainer = Retrainer(
             sessions,
             encoder,
-            load_profile(),
+            settings.sensor_profile(),
             build_photo_store(settings, sessions.kw["bind"]),
             settings.retrain_policy(),
         )
@@ -125,7 +124,7 @@ def _manifest_line(sample: Sample, image: str) -> dict[str, Any]:
 
 def _import(arguments: argparse.Namespace) -> None:
     settings = command_settings()
-    profile = load_profile()
+    profile = settings.sensor_profile()
     dataset = read_dataset(arguments.data, profile)
     encoder = build_encoder(
         settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
