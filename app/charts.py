@@ -99,7 +99,7 @@ def bar_chart(
     for number, bars in enumerate(series):
         colour = PALETTE[number % len(PALETTE)]
         for index, value in enumerate(bars.values):
-            if value is None:
+            if not value:  # a bar of nothing is not drawn; the table has the zero
                 continue
             left = frame.x(index) - frame.band * 0.4 + (0 if stacked else number * width)
             bottom = base[index] if stacked else 0.0

@@ -201,6 +201,7 @@ def test_the_figures_and_charts_follow_verdicts_and_a_retrain(
     assert +verdict_bars == Counter(decisions)
     alarm_bars = values(drawn["alarms"], "rect")
     assert alarm_bars[("confirmed", "outcome")] == 2 and alarm_bars[("dismissed", "outcome")] == 1
+    assert ("undecided", "outcome") not in alarm_bars  # a bar of nothing is not drawn
     assert {label for _, label in alarm_bars} == set(alarms)
     assert table_rows(page.text, "alarms") == len(alarms)
     # One dot per version for each parameter and the average, at the JSON's figures.
@@ -211,7 +212,7 @@ def test_the_figures_and_charts_follow_verdicts_and_a_retrain(
             assert exact_points[(name, model_figures["version"])] == pytest.approx(share, abs=0.05)
     assert table_rows(page.text, "models") == 2
     retrain_bars = values(drawn["retrains"], "rect")
-    assert retrain_bars[("corrections learned", retrain["version"])] == corrections
+    assert retrain_bars.get(("corrections learned", retrain["version"]), 0) == corrections
     assert table_rows(page.text, "retrains") == 1
 
 
