@@ -6,13 +6,16 @@ import argparse
 import os
 import shutil
 import sys
+import urllib.error
+import urllib.request
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.bootstrap import prepare
+from app.bootstrap import bake, prepare
 from app.settings import Settings, get_settings
 from flywheel.store import keys
 from flywheel.store.database import (
@@ -24,6 +27,8 @@ from flywheel.store.database import (
 )
 from flywheel.store.models import ApiKey
 from scanhd.errors import ScanHDError
+
+HEALTHCHECK_TIMEOUT_S = 4.0  # under the image's HEALTHCHECK --timeout
 
 
 class CommandError(ScanHDError):
@@ -37,6 +42,28 @@ def add_service_commands(commands: Any) -> None:
     serve.add_argument("--workers", type=int, help="worker processes (SCANHD_WORKERS)")
     serve.add_argument("--quiet", action="store_true", help="no progress bars on first start")
     serve.set_defaults(handler=_serve)
+
+    first_start = commands.add_parser(
+        "prepare",
+        help="what serve does before serving, then exit: migrate, put a first model in place, "
+        "create the admin key (once, before several replicas start)",
+    )
+    first_start.add_argument("--quiet", action="store_true", help="no progress bars")
+    first_start.set_defaults(handler=_prepare)
+
+    bake_model = commands.add_parser(
+        "bake", help="train the first start's default model into a directory ahead of time"
+    )
+    bake_model.add_argument(
+        "--out", required=True, type=Path, help="the bundle (SCANHD_FIRST_START_BUNDLE reads it)"
+    )
+    bake_model.add_argument("--quiet", action="store_true", help="no progress bars")
+    bake_model.set_defaults(handler=_bake)
+
+    health = commands.add_parser(
+        "healthcheck", help="exit 0 when the service on SCANHD_HOST:SCANHD_PORT is ready"
+    )
+    health.set_defaults(handler=_healthcheck)
 
     database = commands.add_parser("db", help="database schema")
     database_commands = database.add_subparsers(required=True, metavar="ACTION")
@@ -68,13 +95,7 @@ def _serve(arguments: argparse.Namespace) -> None:
         if value is not None:
             os.environ[f"SCANHD_{option.upper()}"] = str(value)  # the workers read the same env
     settings = command_settings()
-    prepared = prepare(settings, progress=not arguments.quiet)
-    if prepared.admin_key is not None:
-        print(
-            f"admin API key (shown once, store it now): {prepared.admin_key}\n"
-            "create keys for cells and reviewers with `scanhd keys create --role R --name N`",
-            flush=True,
-        )
+    _prepare_and_show_key(settings, arguments.quiet)
     if settings.workers > 1:
         metrics_dir = settings.data_dir / "metrics"
         shutil.rmtree(metrics_dir, ignore_errors=True)
@@ -87,6 +108,41 @@ def _serve(arguments: argparse.Namespace) -> None:
     server = [sys.executable, "-m", "app.server", "--host", settings.host]
     server += ["--port", str(settings.port), "--workers", str(settings.workers)]
     os.execv(sys.executable, server)
+
+
+def _prepare(arguments: argparse.Namespace) -> None:
+    _prepare_and_show_key(command_settings(), arguments.quiet)
+
+
+def _prepare_and_show_key(settings: Settings, quiet: bool) -> None:
+    prepared = prepare(settings, progress=not quiet)
+    if prepared.admin_key is not None:
+        print(
+            f"admin API key (shown once, store it now): {prepared.admin_key}\n"
+            "create keys for cells and reviewers with `scanhd keys create --role R --name N`",
+            flush=True,
+        )
+
+
+def _bake(arguments: argparse.Namespace) -> None:
+    model = bake(command_settings(), arguments.out, progress=not arguments.quiet)
+    print(f"model {model.version} baked into {arguments.out}")
+
+
+def _healthcheck(arguments: argparse.Namespace) -> None:
+    settings = command_settings()
+    # A wildcard bind answers on loopback; a named address answers only there.
+    host = {"0.0.0.0": "127.0.0.1", "::": "::1", "": "127.0.0.1"}.get(settings.host, settings.host)
+    url = f"http://{f'[{host}]' if ':' in host else host}:{settings.port}/readyz"
+    try:
+        with urllib.request.urlopen(url, timeout=HEALTHCHECK_TIMEOUT_S) as response:
+            status = response.status
+    except urllib.error.HTTPError as error:
+        status = error.code
+    except (OSError, ValueError) as error:
+        raise CommandError(f"{url}: {error}") from error
+    if status != 200:
+        raise CommandError(f"{url}: answered {status}")
 
 
 def _db_upgrade(arguments: argparse.Namespace) -> None:
