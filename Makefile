@@ -51,6 +51,7 @@ bench: install
 	$(PY) -m benchmarks.core
 	$(PY) -m benchmarks.photos
 	$(PY) -m benchmarks.flywheel
+	$(PY) -m benchmarks.labelstudio
 	$(PY) -m benchmarks.service
 	$(PY) -m benchmarks.soak
 
