@@ -12,11 +12,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from sqlalchemy import select
 
 from app.cli import main
 from app.main import create_app
 from app.settings import Settings
-from flywheel.store.models import Feedback
+from flywheel.store.database import make_engine, session_factory
+from flywheel.store.models import Feedback, Sample
 from scanhd import artifact
 from scanhd.profile import load_profile
 from tests.app.conftest import LINE_SCANNER
@@ -157,3 +159,23 @@ def test_the_commands_follow_the_configured_profile(
     labelling = config.read_text(encoding="utf-8")
     assert all(name in labelling for name in LINE_SCANNER_CONFIGURATION)
     assert "cmos_dynamic_range" not in labelling
+
+
+def test_import_reads_a_data_directory_in_the_configured_profile(
+    backend: str, tmp_path: Path, line_scanner_world: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    two_keys = tmp_path / "two-keys"
+    two_keys.mkdir()
+    (two_keys / "images").symlink_to(line_scanner_world / "images")
+    lines = (line_scanner_world / "manifest.jsonl").read_text(encoding="utf-8").splitlines()
+    (two_keys / "manifest.jsonl").write_text("\n".join(lines[:54]) + "\n", encoding="utf-8")
+    monkeypatch.setenv("SCANHD_DATABASE_URL", backend)
+    monkeypatch.setenv("SCANHD_DATA_DIR", str(tmp_path / "data"))
+    monkeypatch.setenv("SCANHD_PROFILE", str(LINE_SCANNER))
+    assert main(["import", "--data", str(two_keys), "--quiet"]) == 0
+    engine = make_engine(backend)
+    with session_factory(engine)() as session:
+        stored = [row.parameters for row in session.scalars(select(Sample))]
+    engine.dispose()
+    assert len(stored) == 54
+    assert all(list(parameters) == list(LINE_SCANNER_CONFIGURATION) for parameters in stored)
