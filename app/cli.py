@@ -23,6 +23,7 @@ from PIL import Image
 from app.check_cli import add_check_command
 from app.flywheel_cli import add_flywheel_commands
 from app.labelstudio_cli import add_labelstudio_commands
+from app.photos_cli import add_photos_commands
 from app.service_cli import add_service_commands
 from flywheel.models import train_model
 from flywheel.synth.world import default_world, generate_world
@@ -157,6 +158,7 @@ def _parser() -> argparse.ArgumentParser:
     add_check_command(commands)
     add_flywheel_commands(commands)
     add_labelstudio_commands(commands)
+    add_photos_commands(commands)
     return parser
 
 

@@ -25,6 +25,7 @@ from flywheel.errors import (
     ModelUnavailableError,
     NotFoundError,
     PermissionDeniedError,
+    PhotoMissingError,
     StorageFullError,
 )
 from scanhd.errors import (
@@ -72,6 +73,7 @@ DOMAIN_ERRORS: tuple[tuple[type[Exception], int, str], ...] = (
     (AuthenticationError, 401, "unauthorized"),
     (PermissionDeniedError, 403, "forbidden"),
     (NotFoundError, 404, "not_found"),
+    (PhotoMissingError, 404, "photo_missing"),
     (ConflictError, 409, "conflict"),
     (ArtifactError, 409, "model_rejected"),
     (RequestTimeoutError, 408, "request_timeout"),

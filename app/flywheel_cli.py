@@ -96,7 +96,8 @@ def _write_export(root: Path) -> int:
         for sample, media_type in rows:
             image = f"images/{sample.photo_sha256}.{EXTENSIONS[media_type]}"
             if not (root / image).exists():
-                shutil.copyfile(photos.path_of(sample.photo_sha256, media_type), root / image)
+                data, _ = photos.read(session, sample.photo_sha256, sample_id=sample.id)
+                (root / image).write_bytes(data)
             lines.append(json.dumps(_manifest_line(sample, image)))
     (root / MANIFEST).write_text("".join(line + "\n" for line in lines), encoding="utf-8")
     return len(lines)

@@ -17,7 +17,7 @@ from sqlalchemy import select
 from benchmarks.traffic import Answer
 from flywheel.store.database import make_engine, session_factory
 from flywheel.store.models import Feedback, Photo, RecommendationRecord, Sample
-from flywheel.store.photos import PhotoStore
+from flywheel.store.photo_directory import DirectoryPhotoStore
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ class StoredIds:
 
 def read_stored(database_url: str, photo_dir: Path) -> StoredIds:
     engine = make_engine(database_url)
-    photos = PhotoStore(photo_dir)
+    photos = DirectoryPhotoStore(photo_dir)
     try:
         with session_factory(engine)() as session:
             recommendations = session.scalars(select(RecommendationRecord.id)).all()
@@ -71,14 +71,16 @@ def read_stored(database_url: str, photo_dir: Path) -> StoredIds:
             samples = session.scalars(
                 select(Sample.id).where(Sample.provenance == "feedback")
             ).all()
-            recommended_photos = session.execute(
-                select(Photo.sha256, Photo.media_type)
+            recommended_photos = session.scalars(
+                select(Photo)
                 .join(RecommendationRecord, RecommendationRecord.photo_sha256 == Photo.sha256)
                 .distinct()
             ).all()
+            missing = [
+                photo.sha256 for photo in recommended_photos if not photos.holds(session, photo)
+            ]
     finally:
         engine.dispose()
-    missing = [sha for sha, media in recommended_photos if not photos.path_of(sha, media).exists()]
     return StoredIds(
         frozenset(recommendations), frozenset(feedback), frozenset(samples), frozenset(missing)
     )

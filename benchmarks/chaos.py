@@ -272,7 +272,11 @@ def run_backend(backend: str, source: Path, concurrency: int, names: Sequence[st
         link_shared_data(source, data_dir)
         photo_disk = stack.enter_context(photo_tmpfs(data_dir))
         url, postgres = stack.enter_context(backend_database(backend, data_dir))
-        settings = {"SCANHD_DATABASE_URL": url, "SCANHD_RETRAIN_AFTER_SAMPLES": "0"}
+        settings = {
+            "SCANHD_DATABASE_URL": url,
+            "SCANHD_RETRAIN_AFTER_SAMPLES": "0",
+            "SCANHD_PHOTO_STORE": "directory",  # the photo-disk fault fills the photo directory
+        }
         server = stack.enter_context(running_server(data_dir, settings))
         target = Target(server, url, postgres, photo_disk)
         pairs = cell_pairs(default_world(source), PAIRS)

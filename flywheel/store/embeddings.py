@@ -26,7 +26,7 @@ def image_embeddings(
     """
     for row in rows:
         if row.image_embedding is None:
-            data, _ = photos.read(session, row.photo_sha256)
+            data, _ = photos.read(session, row.photo_sha256, sample_id=row.id)
             image = decode_image(data, min_size=encoder.decode_size)
             embedding = encoder.encode_images([image])[0]
             row.image_embedding = embedding.astype(np.float32).tobytes()

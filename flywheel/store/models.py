@@ -115,7 +115,8 @@ class ActiveModel(Base):
 
 
 class Photo(Base):
-    """A stored photo, addressed by the sha256 of its bytes (the file lives in the data dir)."""
+    """A stored photo, addressed by the sha256 of its bytes (kept by the photo store's backend:
+    a file in the data dir, or :class:`PhotoChunk` rows)."""
 
     __tablename__ = "photos"
 
@@ -125,6 +126,19 @@ class Photo(Base):
     width: Mapped[int] = mapped_column(Integer)
     height: Mapped[int] = mapped_column(Integer)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
+
+
+class PhotoChunk(Base):
+    """A piece of a photo's bytes, for the database photo store: in a table of its own, so no
+    query of photos, samples or recommendations ever reads them."""
+
+    __tablename__ = "photo_chunks"
+
+    sha256: Mapped[str] = mapped_column(
+        ForeignKey("photos.sha256", ondelete="CASCADE"), primary_key=True
+    )
+    seq: Mapped[int] = mapped_column(Integer, primary_key=True)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
 
 
 class RecommendationRecord(Base):

@@ -9,7 +9,7 @@ from benchmarks.traffic import Answer
 from flywheel.store import samples
 from flywheel.store.database import make_engine, session_factory, transaction
 from flywheel.store.models import Photo
-from flywheel.store.photos import PhotoStore
+from flywheel.store.photo_directory import DirectoryPhotoStore
 from flywheel.store.records import FeedbackInput, record_feedback
 from scanhd.profile import SensorProfile
 from tests.flywheel.store.conftest import ADVICE, add_recommendation
@@ -28,7 +28,7 @@ def test_rows_are_read_back_from_the_database_and_lost_ones_counted(
     backend: str, tmp_path: Path, profile: SensorProfile
 ) -> None:
     photo_dir = tmp_path / "photos"
-    photos = PhotoStore(photo_dir)
+    photos = DirectoryPhotoStore(photo_dir)
     engine = make_engine(backend)
     try:
         with transaction(session_factory(engine)) as session:
@@ -50,7 +50,7 @@ def test_rows_are_read_back_from_the_database_and_lost_ones_counted(
             samples.add_sample(session, world, actor="first start", reason="the default world")
             photo = session.get(Photo, unfiled.photo_sha256)
             assert photo is not None
-            photos.path_of(photo.sha256, photo.media_type).unlink()
+            photos.remove(session, photo)
             ids = (kept.id, unfiled.id, feedback.id, feedback.sample_id, photo.sha256)
     finally:
         engine.dispose()

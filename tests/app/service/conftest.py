@@ -23,6 +23,7 @@ from app.settings import Settings
 from app.state import ServiceState
 from flywheel.store import keys, versions
 from flywheel.store.database import make_engine, session_factory, sqlite_url, transaction, upgrade
+from flywheel.store.models import PhotoChunk
 from scanhd import artifact
 
 ROLES = ("cell", "reviewer", "admin")
@@ -130,9 +131,14 @@ class Service:
     def session(self) -> Session:
         return self.state.sessions()
 
-    def photo_files(self) -> list[Path]:
+    def stored_photos(self) -> list[str]:
+        """The sha256 of every photo whose bytes are kept, in either photo store (files under
+        the data dir, or rows in the database), with or without a ``photos`` row."""
         root = self.data_dir / "photos"
-        return sorted(path for path in root.rglob("*") if path.is_file()) if root.exists() else []
+        files = [path.stem for path in root.rglob("*") if path.is_file()] if root.exists() else []
+        with self.session() as session:
+            rows = session.scalars(select(PhotoChunk.sha256).distinct()).all()
+        return sorted([*files, *rows])
 
     def recommend(
         self,

@@ -103,7 +103,11 @@ def test_a_full_photo_disk_is_507_and_unready_until_space_is_back(
 
     server: ServerProcess
     with serving(
-        backend, tmp_path / "data", tmp_path / "server.log", max_image_bytes=RESERVE_BYTES
+        backend,
+        tmp_path / "data",
+        tmp_path / "server.log",
+        max_image_bytes=RESERVE_BYTES,
+        photo_store="directory",  # the disk that fills is the photo directory's
     ) as server:
         connection = server.connection()
         assert readiness(connection) == (200, None)

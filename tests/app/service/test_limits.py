@@ -1,4 +1,5 @@
 import base64
+import hashlib
 import io
 import struct
 import zlib
@@ -44,7 +45,7 @@ def nothing_stored(service: Service, photo: bytes) -> Iterator[None]:
     yield
     assert service.count(RecommendationRecord) == 0
     assert service.count(Photo) == 0
-    assert service.photo_files() == []
+    assert service.stored_photos() == []
 
 
 @pytest.mark.usefixtures("nothing_stored")
@@ -86,7 +87,7 @@ def test_a_smaller_configured_limit_is_honoured(
         # Far over it: refused before the body is read.
         assert_error(service.recommend(photo + bytes(2 * MB)), 413, "request_too_large")
         assert service.count(RecommendationRecord) == 0
-        assert service.photo_files() == []
+        assert service.stored_photos() == []
 
 
 @pytest.mark.usefixtures("nothing_stored")
@@ -202,12 +203,14 @@ def test_a_wrong_content_type_is_415(
 
 
 def test_every_accepted_format_is_answered_and_stored_by_type(service: Service) -> None:
-    for index, (fmt, extension) in enumerate(
-        [("JPEG", "jpg"), ("PNG", "png"), ("BMP", "bmp"), ("TIFF", "tiff")]
+    for index, (fmt, media_type) in enumerate(
+        [("JPEG", "image/jpeg"), ("PNG", "image/png"), ("BMP", "image/bmp"), ("TIFF", "image/tiff")]
     ):
         data = encoded(fmt, size=(80, 60), seed=index)
         assert service.recommend(data).status_code == 200, fmt
-        assert any(path.suffix == f".{extension}" for path in service.photo_files())
+        with service.session() as session:
+            stored = service.state.photos.read(session, hashlib.sha256(data).hexdigest())
+        assert stored == (data, media_type)
     assert service.count(RecommendationRecord) == 4
 
 

@@ -43,7 +43,7 @@ def test_without_an_active_model_readyz_is_503_and_recommend_too(
         assert service.client.get("/healthz").status_code == 200
         assert_error(service.client.get("/readyz"), 503, "model_unavailable")
         assert_error(service.recommend(photo), 503, "model_unavailable")
-        assert service.photo_files() == []
+        assert service.stored_photos() == []
 
 
 def test_metrics_count_requests_recommendations_and_the_queue(

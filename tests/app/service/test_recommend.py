@@ -96,9 +96,8 @@ def test_every_recommendation_is_stored_with_its_photo_by_content(
         stored = session.get(Photo, sha256)
         assert stored is not None
         assert (stored.media_type, stored.width, stored.height) == ("image/jpeg", 640, 480)
-    path = service.data_dir / "photos" / sha256[:2] / f"{sha256}.jpg"
-    assert path.read_bytes() == photo
-    assert service.photo_files() == [path]
+        assert service.state.photos.read(session, sha256) == (photo, "image/jpeg")
+    assert service.stored_photos() == [sha256]
 
 
 def test_the_same_photo_twice_is_two_records_and_one_file(service: Service, photo: bytes) -> None:
@@ -107,7 +106,7 @@ def test_the_same_photo_twice_is_two_records_and_one_file(service: Service, phot
     assert first["recommendation_id"] != second["recommendation_id"]
     assert service.count(RecommendationRecord) == 2
     assert service.count(Photo) == 1
-    assert len(service.photo_files()) == 1
+    assert len(service.stored_photos()) == 1
 
 
 def test_a_repeated_client_request_id_returns_the_first_answer(
@@ -126,7 +125,7 @@ def test_a_repeated_client_request_id_returns_the_first_answer(
     assert again.headers["idempotent-replayed"] == "true"
     assert "idempotent-replayed" not in first.headers
     assert service.count(RecommendationRecord) == 1
-    assert len(service.photo_files()) == 1
+    assert len(service.stored_photos()) == 1
 
 
 def test_client_request_ids_are_scoped_per_cell_and_key(service: Service, photo: bytes) -> None:

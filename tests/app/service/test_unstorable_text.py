@@ -35,7 +35,7 @@ def test_recommend_refuses_a_nul_in_any_text_field_and_stores_nothing(
         response = service.client.post("/v1/recommend", json=body, headers=service.headers("cell"))
     assert_unstorable(response, field)
     assert service.count(RecommendationRecord) == 0
-    assert service.photo_files() == []
+    assert service.stored_photos() == []
 
 
 @pytest.fixture

@@ -16,7 +16,7 @@ from flywheel.review.live import WINDOW, triage
 from flywheel.store import keys, versions
 from flywheel.store.database import transaction
 from flywheel.store.models import RecommendationRecord, ReviewItem
-from flywheel.store.photos import PhotoStore
+from flywheel.store.photo_directory import DirectoryPhotoStore
 from tests.flywheel.store.conftest import ADVICE, manifest
 from tests.flywheel.store.conftest import sessions as sessions  # the shared database fixture
 from tests.photos import encoded
@@ -78,7 +78,7 @@ class Cells:
 
 @pytest.fixture
 def cells(sessions: sessionmaker[Session], tmp_path: Path) -> Cells:
-    photos = PhotoStore(tmp_path / "photos")
+    photos = DirectoryPhotoStore(tmp_path / "photos")
     with transaction(sessions) as session:
         versions.add_version(session, b"artifact", manifest("v1"))
         key, _ = keys.create_key(session, "cell", "cell")

@@ -17,6 +17,7 @@ from flywheel.review.verdicts import FeedbackNote, VerdictInput, decide
 from flywheel.store import samples
 from flywheel.store.database import transaction
 from flywheel.store.models import ReviewItem, Sample, Verdict
+from flywheel.store.photo_directory import DirectoryPhotoStore
 from flywheel.store.photos import PhotoStore
 from scanhd.errors import InvalidConfigurationError
 from scanhd.profile import SensorProfile, load_profile
@@ -44,7 +45,7 @@ def add_sample(session: Session, photos: PhotoStore, seed: int = 0, **changes: A
 def queued(
     sessions: sessionmaker[Session], tmp_path: Path, count: int, **options: Any
 ) -> list[str]:
-    photos = PhotoStore(tmp_path / "photos")
+    photos = DirectoryPhotoStore(tmp_path / "photos")
     ids = []
     with transaction(sessions) as session:
         for seed in range(count):
@@ -76,7 +77,7 @@ def test_the_queue_orders_by_priority_then_uncertainty(
 ) -> None:
     ids = queued(sessions, tmp_path, 3)
     with transaction(sessions) as session:
-        sample = add_sample(session, PhotoStore(tmp_path / "photos"), 9)
+        sample = add_sample(session, DirectoryPhotoStore(tmp_path / "photos"), 9)
         urgent = queue.enqueue(
             session, source="feedback", reasons=[], uncertainty=0.0, sample_id=sample.id
         ).id

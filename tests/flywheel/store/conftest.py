@@ -11,6 +11,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from flywheel.store import keys, versions
 from flywheel.store.database import make_engine, session_factory, transaction
 from flywheel.store.models import RecommendationRecord
+from flywheel.store.photo_directory import DirectoryPhotoStore
 from flywheel.store.photos import PhotoStore
 from tests.photos import encoded
 
@@ -77,4 +78,4 @@ def add_recommendation(
 @pytest.fixture
 def recommendation(sessions: sessionmaker[Session], tmp_path: Any) -> RecommendationRecord:
     with transaction(sessions) as session:
-        return add_recommendation(session, PhotoStore(tmp_path / "photos"))
+        return add_recommendation(session, DirectoryPhotoStore(tmp_path / "photos"))

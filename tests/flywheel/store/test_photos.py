@@ -8,7 +8,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from flywheel.errors import NotFoundError
 from flywheel.store.database import transaction
 from flywheel.store.models import Photo
-from flywheel.store.photos import PhotoStore
+from flywheel.store.photo_directory import DirectoryPhotoStore
 from tests.photos import encoded
 
 
@@ -16,7 +16,7 @@ from tests.photos import encoded
 def test_a_photo_is_stored_under_the_sha256_of_its_bytes(
     sessions: sessionmaker[Session], tmp_path: Path, fmt: str, extension: str
 ) -> None:
-    store = PhotoStore(tmp_path / "photos")
+    store = DirectoryPhotoStore(tmp_path / "photos")
     data = encoded(fmt, size=(40, 30))
     with transaction(sessions) as session:
         sha256 = store.put(session, data)
@@ -31,7 +31,7 @@ def test_a_photo_is_stored_under_the_sha256_of_its_bytes(
 
 
 def test_the_same_photo_is_kept_once(sessions: sessionmaker[Session], tmp_path: Path) -> None:
-    store = PhotoStore(tmp_path / "photos")
+    store = DirectoryPhotoStore(tmp_path / "photos")
     data = encoded("PNG")
     for _ in range(2):
         with transaction(sessions) as session:
@@ -47,7 +47,7 @@ def test_storing_a_photo_takes_one_statement_new_or_known(
 ) -> None:
     """Every answer stores its photo inside the request's transaction: a lookup before the
     insert was a second round trip for a photo that is almost always new."""
-    store = PhotoStore(tmp_path / "photos")
+    store = DirectoryPhotoStore(tmp_path / "photos")
     data = encoded("PNG")
     statements: list[str] = []
 
@@ -71,4 +71,4 @@ def test_reading_an_unknown_photo_is_not_found(
     sessions: sessionmaker[Session], tmp_path: Path
 ) -> None:
     with sessions() as session, pytest.raises(NotFoundError):
-        PhotoStore(tmp_path).read(session, "0" * 64)
+        DirectoryPhotoStore(tmp_path).read(session, "0" * 64)

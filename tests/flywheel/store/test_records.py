@@ -13,7 +13,7 @@ from flywheel.store.models import (
     Sample,
     SampleEvent,
 )
-from flywheel.store.photos import PhotoStore
+from flywheel.store.photo_directory import DirectoryPhotoStore
 from flywheel.store.records import (
     OUTCOMES,
     FeedbackInput,
@@ -59,7 +59,7 @@ def test_a_recommendation_is_found_by_its_idempotency_key(
     sessions: sessionmaker[Session], tmp_path: Path
 ) -> None:
     with transaction(sessions) as session:
-        record = add_recommendation(session, PhotoStore(tmp_path), cell_id="cell-7")
+        record = add_recommendation(session, DirectoryPhotoStore(tmp_path), cell_id="cell-7")
         record.idempotency_key = idempotency_key(record.api_key_id, "cell-7", "job-1")
     with sessions() as session:
         found = find_recommendation_by_idempotency(
