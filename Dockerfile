@@ -16,17 +16,20 @@
 ARG PYTHON_IMAGE=python:3.11-slim-bookworm
 
 FROM ${PYTHON_IMAGE} AS build
-# torch and torchvision come from this index alone (pip --index-url: no PyPI to fall back to,
-# whose Linux torch wheels are CUDA builds of several GB); the versions must satisfy pyproject.
-# Their own dependencies (filelock, sympy, ...) come with the project's, from PyPI.
+ARG ENCODER=lite
+# torch (and torchvision, for clip only) come from this index alone (pip --index-url: no PyPI to
+# fall back to, whose Linux torch wheels are CUDA builds of several GB); the versions must
+# satisfy pyproject. Their own dependencies (filelock, sympy, ...) come from PyPI with the
+# project's.
 ARG TORCH_INDEX_URL=https://download.pytorch.org/whl/cpu
 ARG TORCH_VERSION=2.14.1
 ARG TORCHVISION_VERSION=0.29.1
 ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 RUN python -m venv /opt/venv
 ENV PATH=/opt/venv/bin:$PATH
-RUN pip install --no-deps --index-url "${TORCH_INDEX_URL}" \
-    "torch==${TORCH_VERSION}" "torchvision==${TORCHVISION_VERSION}"
+RUN pip install --no-deps --index-url "${TORCH_INDEX_URL}" "torch==${TORCH_VERSION}" \
+    && if [ "${ENCODER}" = clip ]; then pip install --no-deps --index-url "${TORCH_INDEX_URL}" \
+        "torchvision==${TORCHVISION_VERSION}"; fi
 WORKDIR /src
 COPY pyproject.toml README.md ./
 COPY scanhd scanhd
@@ -34,7 +37,7 @@ COPY flywheel flywheel
 COPY app app
 COPY migrations migrations
 COPY benchmarks benchmarks
-RUN pip install .
+RUN if [ "${ENCODER}" = clip ]; then pip install ".[clip]"; else pip install .; fi
 COPY docker/check_cpu_build.py /usr/local/bin/check_cpu_build.py
 # After the project's own install, so that a dependency that pulled a CUDA build fails too.
 RUN python /usr/local/bin/check_cpu_build.py

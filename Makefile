@@ -11,7 +11,7 @@ export TRANSFORMERS_OFFLINE := 1
 $(VENV)/.installed: pyproject.toml tests/labelstudio-requirements.txt
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -e '.[dev,clip]'
 	$(PY) -m pip install --quiet -r tests/labelstudio-requirements.txt
 	$(PY) -m pip install --quiet --no-deps label-studio-sdk==2.1.2
 	touch $@

@@ -21,4 +21,10 @@ if torch.version.cuda is not None or cuda_packages:
         f"not a CPU build: torch {torch.__version__} (CUDA {torch.version.cuda}), CUDA packages "
         f"{', '.join(cuda_packages) or 'none'}; build with a CPU index (TORCH_INDEX_URL)"
     )
+try:
+    import torchvision  # noqa: F401 (a build for another torch fails on import)
+except ModuleNotFoundError:
+    pass  # the lite encoder's image has none
+except Exception as error:  # its operators fail to register in more ways than one
+    sys.exit(f"torchvision does not load beside torch {torch.__version__}: {error}")
 print(f"torch {torch.__version__}: CPU build, no CUDA packages")

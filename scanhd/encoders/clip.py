@@ -155,8 +155,14 @@ class ClipEncoder:
         if self._model is not None:
             return self._model
         require_offline()
-        import open_clip
-        from open_clip.transform import PreprocessCfg, image_transform_v2
+        try:
+            import open_clip
+            from open_clip.transform import PreprocessCfg, image_transform_v2
+        except ImportError as exc:
+            raise EncoderUnavailableError(
+                "the clip encoder needs open-clip-torch, which is not installed; install "
+                "scanhd[clip]"
+            ) from exc
 
         # An absolute path can never be mistaken for a pretrained tag, so open_clip only
         # reads the file; default tower weights are off, so nothing else is fetched either.
