@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -92,15 +93,6 @@ class ModelRegistry:
         logger.info("activated model version %s", version)
         return model
 
-    def install(
-        self, version: str, recommender: ScanHDRecommender, manifest: dict[str, Any]
-    ) -> None:
-        """Serve a model this process built and already activated in the database (a retrain's
-        candidate), without reading it back; other processes load it through :meth:`sync`."""
-        with self._load_lock:
-            self._current = LoadedModel(version, recommender, manifest)
-        logger.info("now serving model version %s", version)
-
     def sync(self) -> None:
         """Follow the database's active version; a version that fails to load is skipped."""
         with self._sessions() as session:
@@ -119,13 +111,14 @@ class ModelRegistry:
                 return
         logger.info("now serving model version %s", active)
 
-    def follow(self, interval_s: float) -> None:
-        """Start a daemon thread that calls :meth:`sync` every ``interval_s`` seconds."""
+    def follow(self, interval_s: float, *also: Callable[[], None]) -> None:
+        """Start a daemon thread that calls :meth:`sync`, then each of ``also`` (what else this
+        process follows in the database), every ``interval_s`` seconds."""
         if self._follower is not None:
             return
         self._stop.clear()
         self._follower = threading.Thread(
-            target=self._follow, args=(interval_s,), name="model-follower", daemon=True
+            target=self._follow, args=(interval_s, also), name="model-follower", daemon=True
         )
         self._follower.start()
 
@@ -135,10 +128,12 @@ class ModelRegistry:
             self._follower.join(timeout=5)
             self._follower = None
 
-    def _follow(self, interval_s: float) -> None:
+    def _follow(self, interval_s: float, also: tuple[Callable[[], None], ...]) -> None:
         while not self._stop.wait(interval_s):
             try:
                 self.sync()
+                for sync in also:
+                    sync()
             except SQLAlchemyError as exc:
                 self._outage.failed("model follower", exc)
             else:

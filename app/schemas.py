@@ -248,6 +248,11 @@ class ReviewItemPublic(BaseModel):
     source: str = Field(description="check, live (a doubtful recommendation) or feedback.")
     priority: int
     uncertainty: float
+    margin: float | None = Field(
+        description="The model's smallest parameter margin on the item (best level's similarity"
+        " minus the second's; smaller is less sure), null without model scores."
+    )
+    margin_parameter: str | None = Field(description="The parameter of that margin.")
     reasons: list[dict[str, Any]] = Field(description="The failing checks or the trigger.")
     suggestion: dict[str, Any] | None = Field(description="The refiner's proposal, if any.")
     round: int
@@ -306,6 +311,11 @@ class ReviewGroupPublic(BaseModel):
     sources: list[str]
     criteria: list[str] = Field(description="The failing checks and triggers of its views.")
     priority: int
+    margin: float | None = Field(
+        description="The model's smallest parameter margin over all its views (smaller is less"
+        " sure), null when no view has model scores."
+    )
+    margin_parameter: str | None = Field(description="The parameter of that margin.")
     claimed_by: str | None = Field(description="Who holds the group now, if anyone.")
     lease_expires_at: datetime | None
     views: list[ReviewItemPublic] = Field(description="Its undecided items, oldest first.")

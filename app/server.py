@@ -1,5 +1,6 @@
 """The HTTP server program ``scanhd serve`` replaces itself with once the store is prepared:
-``python -m app.server --host H --port P --workers N``.
+``python -m app.server --host H --port P --workers N [--run-worker]`` (with ``--run-worker`` it
+also supervises one ``scanhd worker``, :mod:`app.worker_process`).
 
 With several workers, uvicorn's supervisor starts each worker (the first ones and every
 replacement of one that died) from a multiprocessing *spawn* context: a fresh interpreter that
@@ -17,15 +18,19 @@ from __future__ import annotations
 import argparse
 import logging
 import multiprocessing
+import signal
 import socket
 import sys
 from collections.abc import Sequence
+from types import FrameType
 from typing import Any
 
 import uvicorn
 import uvicorn._subprocess
 from uvicorn.config import STARTUP_FAILURE
 from uvicorn.supervisors.multiprocess import Multiprocess, Process
+
+from app.worker_process import WorkerProcess
 
 logger = logging.getLogger("uvicorn.error")
 
@@ -132,6 +137,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--host", required=True)
     parser.add_argument("--port", type=int, required=True)
     parser.add_argument("--workers", type=int, required=True)
+    parser.add_argument(
+        "--run-worker", action="store_true", help="also run scanhd worker as a supervised child"
+    )
     arguments = parser.parse_args(argv)
     config = uvicorn.Config(
         APPLICATION,
@@ -143,7 +151,25 @@ def main(argv: Sequence[str] | None = None) -> None:
         log_config=LOG_CONFIG,
         timeout_worker_healthcheck=WORKER_HEALTHCHECK_S,
     )
-    if arguments.workers == 1:
+    worker = None
+    if arguments.run_worker:
+        # uvicorn raises the SIGTERM it shut down on again once done; exiting on it instead
+        # lets the worker be stopped below rather than outlive the server.
+        signal.signal(signal.SIGTERM, _exit_cleanly)
+        worker = WorkerProcess().start()
+    try:
+        serve(config)
+    finally:
+        if worker is not None:
+            worker.stop()
+
+
+def _exit_cleanly(signum: int, frame: FrameType | None) -> None:
+    raise SystemExit(0)
+
+
+def serve(config: uvicorn.Config) -> None:
+    if config.workers == 1:
         uvicorn.Server(config).run()
         return
     # uvicorn 0.54 takes its workers' start method from this module attribute (it has no

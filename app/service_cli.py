@@ -1,4 +1,4 @@
-"""The service's commands: ``serve``, ``db upgrade``, ``keys create|revoke|list``."""
+"""The service's commands: ``serve``, ``worker``, ``db upgrade``, ``keys create|revoke|list``."""
 
 from __future__ import annotations
 
@@ -42,6 +42,13 @@ def add_service_commands(commands: Any) -> None:
     serve.add_argument("--workers", type=int, help="worker processes (SCANHD_WORKERS)")
     serve.add_argument("--quiet", action="store_true", help="no progress bars on first start")
     serve.set_defaults(handler=_serve)
+
+    worker = commands.add_parser(
+        "worker",
+        help="run retrains, the checks' reference fits and the live review triage (one beside "
+        "API replicas started with SCANHD_RUN_WORKER=false)",
+    )
+    worker.set_defaults(handler=_worker)
 
     first_start = commands.add_parser(
         "prepare",
@@ -96,7 +103,7 @@ def _serve(arguments: argparse.Namespace) -> None:
             os.environ[f"SCANHD_{option.upper()}"] = str(value)  # the workers read the same env
     settings = command_settings()
     _prepare_and_show_key(settings, arguments.quiet)
-    if settings.workers > 1:
+    if settings.workers > 1 or settings.run_worker:  # several processes count into /metrics
         metrics_dir = settings.data_dir / "metrics"
         shutil.rmtree(metrics_dir, ignore_errors=True)
         metrics_dir.mkdir(parents=True)
@@ -107,6 +114,8 @@ def _serve(arguments: argparse.Namespace) -> None:
     # app.server); the command line's modules and the first start's training stay behind.
     server = [sys.executable, "-m", "app.server", "--host", settings.host]
     server += ["--port", str(settings.port), "--workers", str(settings.workers)]
+    if settings.run_worker:
+        server.append("--run-worker")
     os.execv(sys.executable, server)
 
 
@@ -122,6 +131,12 @@ def _prepare_and_show_key(settings: Settings, quiet: bool) -> None:
             "create keys for cells and reviewers with `scanhd keys create --role R --name N`",
             flush=True,
         )
+
+
+def _worker(arguments: argparse.Namespace) -> None:
+    from app.worker import run_worker  # the encoder's libraries only for this command
+
+    run_worker(command_settings())
 
 
 def _bake(arguments: argparse.Namespace) -> None:

@@ -1,4 +1,4 @@
-"""What one worker process holds: settings, database, encoder, model registry."""
+"""What one web worker process holds: settings, database, encoder, model registry, checker."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ from dataclasses import dataclass
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.flywheel_runtime import FlywheelRuntime
-from app.live_reviews import LiveReviewTriage
 from app.outage import OutageLog
 from app.recommending import Recommending
 from app.registry import ModelRegistry
 from app.settings import Settings
+from flywheel.review.refiner import Refiner
+from flywheel.review.store_checks import StoreChecker
 from flywheel.store.photos import PhotoStore
 from scanhd.encoders.base import Encoder
 from scanhd.profile import SensorProfile
@@ -28,6 +28,7 @@ class ServiceState:
     photos: PhotoStore
     registry: ModelRegistry
     recommending: Recommending
-    flywheel: FlywheelRuntime
+    checker: StoreChecker
+    """Checks feedback and revisions against the reference ``scanhd worker`` stored."""
+    refiner: Refiner
     outage: OutageLog
-    live_reviews: LiveReviewTriage

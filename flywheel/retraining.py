@@ -7,16 +7,17 @@ counted as ``needs_full_retrain`` (the service then runs a full retrain after it
 fresh fit on every canonical training sample. Either way the candidate is scored on the fixed
 held-out samples beside its parent, and becomes active only if its average Exact is not lower
 by more than ``tolerance_points`` plus the noise of the comparison (:func:`allowed_drop`);
-otherwise it stays inactive with its report. One retrain runs at a time across every replica
-(a database lease kept alive by a heartbeat); a retrain whose process died stops renewing it, the
-next retrain takes the lease over and marks the dead one's job ``abandoned``.
+otherwise it stays inactive with its report. The service queues a retrain (:func:`enqueue`, at most
+one queued or running) and ``scanhd worker`` claims it. One retrain runs at a time across every
+replica (a database lease kept alive by a heartbeat); a retrain whose process died stops renewing
+it, the next claim takes the lease over, marks the dead one's job ``abandoned`` and runs a retry.
 """
 
 from __future__ import annotations
 
 import logging
 import uuid
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import timedelta
 from typing import Any, Literal
@@ -24,6 +25,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from flywheel.errors import ConflictError, ModelUnavailableError
@@ -42,6 +44,8 @@ from scanhd.training import annotate
 logger = logging.getLogger("scanhd.retrain")
 
 RETRAIN_LEASE = "retrain"
+PENDING_STATUSES = ("queued", "running")
+"""At most one job is in either (see :class:`~flywheel.store.models.RetrainJob`)."""
 Kind = Literal["incremental", "full"]
 Shares = NDArray[np.float64]
 """Per held-out sample, the percentage of its parameters answered right ``(n,)``."""
@@ -90,7 +94,8 @@ class Started:
 
 
 class Retrainer:
-    """Runs retrains against the store; ``on_promote`` lets the serving process swap at once."""
+    """Runs retrains against the store: one :func:`claim` took from the queue (what ``scanhd
+    worker`` does), or one of its own now (:meth:`run`, ``scanhd retrain``)."""
 
     def __init__(
         self,
@@ -99,66 +104,54 @@ class Retrainer:
         profile: SensorProfile,
         photos: PhotoStore,
         policy: RetrainPolicy | None = None,
-        on_promote: Callable[[str, ScanHDRecommender, dict[str, Any]], None] | None = None,
     ) -> None:
         self._sessions = sessions
         self._encoder = encoder
         self._profile = profile
         self._photos = photos
         self._policy = policy or RetrainPolicy()
-        self._on_promote = on_promote
         self._texts: dict[str, FloatArray] = {}
 
-    def running(self) -> str | None:
-        """Who holds the retrain lease, if a retrain is running anywhere."""
-        return leases.held(self._sessions, RETRAIN_LEASE)
-
     def run(self, kind: Kind, actor: str) -> RetrainJob:
-        """Retrain now, in this thread; :class:`ConflictError` if another retrain is running."""
+        """Retrain now, in this thread; :class:`ConflictError` if another retrain is queued or
+        running."""
         return self.execute(self.begin(kind, actor))
 
     def begin(self, kind: Kind, actor: str) -> Started:
         """Take the retrain lease and record a running job (quick; :meth:`execute` does the work).
 
-        Raises :class:`ConflictError` if another retrain is running on any replica. A job
-        still ``running`` when the lease is taken is marked ``abandoned``: only the lease's
+        Raises :class:`ConflictError` if another retrain is queued or running on any replica. A
+        job still ``running`` when the lease is taken is marked ``abandoned``: only the lease's
         holder runs a retrain, so its process died (or lost the lease) before recording an
         outcome.
         """
-        holder = f"{actor}:{uuid.uuid4().hex[:8]}"
-        if not leases.acquire(self._sessions, RETRAIN_LEASE, holder, self._policy.takeover):
-            raise ConflictError(f"a retrain is already running ({self.running()})")
+        holder = _take_lease(self._sessions, self._policy, actor)
         try:
             with transaction(self._sessions) as session:
+                _abandon_running(session, holder)
+                session.flush()  # the abandoned job leaves the one-pending index first
+                if session.scalar(select(RetrainJob.id).where(RetrainJob.status == "queued")):
+                    raise ConflictError("a retrain is already queued")
                 job = RetrainJob(
                     id=new_id(), kind=kind, started_by=actor, status="running", report={}
                 )
-                _abandon_running(session, job.id)
                 session.add(job)
         except BaseException:
             leases.release(self._sessions, RETRAIN_LEASE, holder)
             raise
-        heartbeat = leases.Heartbeat(
-            self._sessions,
-            RETRAIN_LEASE,
-            holder,
-            self._policy.takeover,
-            self._policy.heartbeat,
-        )
-        return Started(job.id, kind, holder, heartbeat.start())
+        return _started(self._sessions, self._policy, job.id, kind, holder)
 
     def execute(self, started: Started) -> RetrainJob:
         """Run a begun retrain to the end, record its outcome and release the lease."""
         try:
             try:
-                report, candidate, promoted, model = self._retrain(started)
+                report, candidate, promoted = self._retrain(started)
                 status = (
                     "promoted" if promoted else ("skipped" if candidate is None else "rejected")
                 )
             except Exception as exc:
                 logger.exception("retrain failed")
                 report, candidate, promoted, status = {"error": str(exc)}, None, False, "failed"
-                model = None
             with transaction(self._sessions) as session:
                 job = session.get(RetrainJob, started.job_id, with_for_update=True)
                 assert job is not None
@@ -170,14 +163,10 @@ class Retrainer:
         finally:
             started.heartbeat.stop()
             leases.release(self._sessions, RETRAIN_LEASE, started.holder)
-        if promoted and candidate is not None and model is not None and self._on_promote:
-            self._on_promote(candidate, *model)
         return job
 
-    def _retrain(
-        self, started: Started
-    ) -> tuple[dict[str, Any], str | None, bool, tuple[ScanHDRecommender, dict[str, Any]] | None]:
-        """-> (report, candidate version, promoted, the candidate and its manifest)."""
+    def _retrain(self, started: Started) -> tuple[dict[str, Any], str | None, bool]:
+        """-> (report, candidate version, promoted)."""
         kind = started.kind
         with self._sessions() as session:
             parent_version = versions.active_version(session)
@@ -200,12 +189,7 @@ class Retrainer:
         else:
             candidate, changes, weights = self._full(parent.recommender)
         if candidate is None:
-            return (
-                {"parent": parent_version, "changes": changes, "skipped": True},
-                None,
-                False,
-                None,
-            )
+            return {"parent": parent_version, "changes": changes, "skipped": True}, None, False
         right_before = self._right(parent.recommender, holdout)
         right_after = self._right(candidate, holdout)
         before, after = _shares(right_before), _shares(right_after)
@@ -257,7 +241,7 @@ class Retrainer:
             if promoted:
                 versions.set_active(session, version, "retrain")
         report = {"parent": parent_version, **metrics, "promoted": promoted, "version": version}
-        return report, version, promoted, (candidate, manifest)
+        return report, version, promoted
 
     def _incremental(
         self, parent_data: bytes, lineage: list[str]
@@ -395,19 +379,132 @@ def allowed_drop(
     return policy.tolerance_points + policy.noise_z * standard_error
 
 
-def _abandon_running(session: Session, by_job: str) -> None:
-    """Mark every ``running`` job abandoned, saying when and why (``by_job`` took the lease)."""
+def enqueue(sessions: sessionmaker[Session], kind: Kind, actor: str) -> str:
+    """Queue a retrain for ``scanhd worker``; its job id. :class:`ConflictError` when a retrain
+    is already queued or running on any replica (the one-pending index decides a race)."""
+    try:
+        with transaction(sessions) as session:
+            pending = session.scalar(
+                select(RetrainJob.status).where(RetrainJob.status.in_(PENDING_STATUSES))
+            )
+            if pending is not None:
+                raise ConflictError(f"a retrain is already {pending}")
+            job = RetrainJob(id=new_id(), kind=kind, started_by=actor, status="queued", report={})
+            session.add(job)
+    except IntegrityError as exc:
+        raise ConflictError("a retrain is already queued") from exc
+    return job.id
+
+
+def claim(sessions: sessionmaker[Session], policy: RetrainPolicy, worker: str) -> Started | None:
+    """Take the lease and the job to run next (:meth:`Retrainer.execute` runs it); None when
+    there is none or another worker holds the lease.
+
+    A job still ``running`` when the lease is taken lost its worker (killed, or its machine
+    stopped): it is marked ``abandoned`` and a retry of it runs now, unless it was itself a
+    retry (a job that kills its worker twice waits for a person). Otherwise the oldest
+    ``queued`` job runs.
+    """
+    with sessions() as session:
+        pending = session.scalar(
+            select(RetrainJob.status).where(RetrainJob.status.in_(PENDING_STATUSES))
+        )
+    if pending is None or (pending == "running" and leases.held(sessions, RETRAIN_LEASE)):
+        return None  # nothing to run, or its worker is alive: no write to the lease
+    try:
+        holder = _take_lease(sessions, policy, worker)
+    except ConflictError:
+        return None
+    try:
+        with transaction(sessions) as session:
+            job = _next_job(session, holder)
+            found = None if job is None else (job.id, job.kind)
+    except BaseException:
+        leases.release(sessions, RETRAIN_LEASE, holder)
+        raise
+    if found is None:
+        leases.release(sessions, RETRAIN_LEASE, holder)
+        return None
+    job_id, kind = found
+    return _started(sessions, policy, job_id, "full" if kind == "full" else "incremental", holder)
+
+
+def requeue(sessions: sessionmaker[Session], started: Started) -> None:
+    """Give a begun retrain back to the queue (its worker is stopping); the next claim runs it
+    from the start. The lease is released in the same transaction, so a candidate the retrain
+    was about to store is dropped (it checks the lease first)."""
+    started.heartbeat.stop()
+    with transaction(sessions) as session:
+        if leases.holds(session, RETRAIN_LEASE, started.holder):
+            job = session.get(RetrainJob, started.job_id, with_for_update=True)
+            if job is not None and job.status == "running":
+                job.status = "queued"
+                job.report = {**job.report, "requeued": {"at": utc_now().isoformat()}}
+            leases.release_in(session, RETRAIN_LEASE, started.holder)
+
+
+def _take_lease(sessions: sessionmaker[Session], policy: RetrainPolicy, actor: str) -> str:
+    """The holder name of a retrain lease just taken; ConflictError when another holds it."""
+    holder = f"{actor}:{uuid.uuid4().hex[:8]}"
+    if not leases.acquire(sessions, RETRAIN_LEASE, holder, policy.takeover):
+        raise ConflictError(
+            f"a retrain is already running ({leases.held(sessions, RETRAIN_LEASE)})"
+        )
+    return holder
+
+
+def _started(
+    sessions: sessionmaker[Session], policy: RetrainPolicy, job_id: str, kind: Kind, holder: str
+) -> Started:
+    heartbeat = leases.Heartbeat(sessions, RETRAIN_LEASE, holder, policy.takeover, policy.heartbeat)
+    return Started(job_id, kind, holder, heartbeat.start())
+
+
+def _next_job(session: Session, holder: str) -> RetrainJob | None:
+    """The job the lease's new ``holder`` runs, marked ``running`` (see :func:`claim`)."""
+    retry = None
+    for dead in _abandon_running(session, holder):
+        if dead.retries is None:
+            retry = RetrainJob(
+                id=new_id(),
+                kind=dead.kind,
+                started_by=dead.started_by,
+                status="running",
+                report={},
+                retries=dead.id,
+            )
+            dead.report = {**dead.report, "retried_by": retry.id}
+    session.flush()  # the abandoned job leaves the one-pending index before its retry enters
+    if retry is not None:
+        session.add(retry)
+        return retry
+    job = session.scalars(
+        select(RetrainJob)
+        .where(RetrainJob.status == "queued")
+        .order_by(RetrainJob.started_at)
+        .limit(1)
+        .with_for_update()
+    ).first()
+    if job is not None:
+        job.status, job.started_at = "running", utc_now()
+    return job
+
+
+def _abandon_running(session: Session, found_by: str) -> list[RetrainJob]:
+    """Mark every ``running`` job abandoned, saying when and why (``found_by`` took the lease)."""
     now = utc_now()
     reason = (
         "its retrain stopped before recording an outcome (its lease heartbeat stopped); "
-        f"found when retrain {by_job} took the lease"
+        f"found when {found_by} took the lease"
     )
-    for job in session.scalars(
-        select(RetrainJob).where(RetrainJob.status == "running").with_for_update()
-    ):
+    jobs = list(
+        session.scalars(select(RetrainJob).where(RetrainJob.status == "running").with_for_update())
+    )
+    for job in jobs:
         logger.warning("retrain job %s abandoned: %s", job.id, reason)
         job.status, job.finished_at = "abandoned", now
         job.report = {**job.report, "abandoned": {"at": now.isoformat(), "reason": reason}}
+    return jobs
 
 
 def _shares(right: Right) -> Shares:

@@ -67,13 +67,11 @@ def _record(state: ServiceState, body: FeedbackCreate, caller: Caller) -> Feedba
                     session,
                     sample,
                     row,
-                    state.flywheel.check_sample,
+                    state.checker.check_sample,
                     caller.name,
-                    state.flywheel.refiner,
+                    state.refiner,
                 )
-            public = feedback_public(row)
-        state.flywheel.changed()
-        return public
+            return feedback_public(row)
     except IntegrityError:
         # The same client_feedback_id raced in concurrently: answer with the stored one.
         with transaction(state.sessions) as session:

@@ -21,6 +21,7 @@ from app.schemas import (
 )
 from app.state import ServiceState
 from flywheel.errors import NotFoundError
+from flywheel.retraining import enqueue
 from flywheel.store import versions
 from flywheel.store.models import RetrainJob
 
@@ -62,7 +63,7 @@ def _activate(state: ServiceState, version: str, actor: str) -> ModelVersionPubl
     "/retrain",
     response_model=RetrainJobPublic,
     status_code=202,
-    summary="Start a retrain now (409 while one runs on any replica)",
+    summary="Queue a retrain for the worker (409 while one is queued or running)",
     responses=errors(401, 403, 409, 422, 503),
 )
 def start_retrain(
@@ -71,8 +72,9 @@ def start_retrain(
     """Incremental (default): newly canonical samples are added and rejected ones unlearned;
     full: a fresh fit on every canonical sample. The candidate becomes active only if its
     held-out average Exact is not below its parent's by more than the configured tolerance
-    plus the noise of the paired comparison (the job report's ``holdout.allowed_drop``)."""
-    job_id = state.flywheel.request_retrain((body or RetrainCreate()).kind, caller.name)
+    plus the noise of the paired comparison (the job report's ``holdout.allowed_drop``). The job
+    is ``queued`` until ``scanhd worker`` runs it; its ``status`` tells how it ended."""
+    job_id = enqueue(state.sessions, (body or RetrainCreate()).kind, caller.name)
     with state.sessions() as session:
         return retrain_job_public(_job(session, job_id))
 

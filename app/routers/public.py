@@ -19,6 +19,7 @@ from app.schemas import (
     SamplePublic,
     VerdictPublic,
 )
+from flywheel.review.margins import item_margin
 from flywheel.review.verdicts import VerdictOutcome
 from flywheel.store.models import (
     Feedback,
@@ -124,12 +125,15 @@ def sample_detail(row: Sample, events: list[SampleEvent]) -> SampleDetail:
 def review_item_public(
     item: ReviewItem, sample: Sample | None, recommendation: RecommendationRecord | None
 ) -> ReviewItemPublic:
+    closest = item_margin(sample, recommendation)
     return ReviewItemPublic(
         id=item.id,
         created_at=item.created_at,
         source=item.source,
         priority=item.priority,
         uncertainty=item.uncertainty,
+        margin=closest.margin if closest is not None else None,
+        margin_parameter=closest.parameter if closest is not None else None,
         reasons=item.reasons,
         suggestion=item.suggestion,
         round=item.round,

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,6 +22,7 @@ from flywheel.checks.cross_view import View, check_key
 from flywheel.checks.instruction import check_instruction
 from flywheel.checks.knowledge import check_knowledge
 from flywheel.checks.label_error import check_label_errors
+from flywheel.checks.margins import ParameterMargin, smallest_margin
 from flywheel.checks.memories import fit_memories, out_of_fold_scores
 from flywheel.checks.parser import ParsedInstruction, Unreadable, parse_instruction
 from flywheel.checks.physical import check_physical
@@ -49,6 +50,12 @@ class CheckerConfig:
     the deployed 10,000 and 20 at a quarter of the time."""
     min_object_share: float = 0.1
     """Belief the objects having a target must hold for it to fit the photo."""
+    min_recognition_confidence: float = 0.9
+    """Belief the likeliest object must hold, pooled over the views of a key, before the checks
+    that depend on the object seen (appearance, knowledge) judge by it. Chosen on a validation
+    world (seed 1; the default world is seed 0), out of fold by key: the smallest threshold on a
+    0.05 grid at which the recognised keys are right 99% of the time (106 of 107 keys at 90%;
+    98% at 85%), so a wrong recognition alarms on about 1% of keys."""
     min_label_confidence: float = 0.9
     """Probability a disagreeing level needs for a label-issue candidate to fail."""
     min_view_agreement: float = 0.4
@@ -65,6 +72,8 @@ class _Judged:
     """Per parameter ``(n, k_p)``, pooled over the views of a key sharing a configuration."""
     predicted: IntArray
     """``(n, P)`` level indices the memories give each view on its own."""
+    margins: list[ParameterMargin | None]
+    """The memories' closest call on each view."""
 
 
 class ConsistencyChecker:
@@ -106,6 +115,14 @@ class ConsistencyChecker:
         self._memories: ScanHDRecommender | None = None
         return self
 
+    def fit_whole(self) -> ConsistencyChecker:
+        """Fit now what checking a triplet outside the reference needs (memories and object
+        recogniser on the whole reference), which :meth:`check` would otherwise fit on first
+        need: a checker handed to a process that must not fit arrives complete."""
+        self._full_recogniser()
+        self._full_memories()
+        return self
+
     def check(self, triplets: Sequence[Triplet], embeddings: Embeddings) -> list[SampleReport]:
         """One report per triplet, every criterion in :class:`Criterion` order."""
         if len(triplets) != len(embeddings):
@@ -133,13 +150,22 @@ class ConsistencyChecker:
             results = {
                 Criterion.INSTRUCTION: check_instruction(reading, triplet.slots),
                 Criterion.APPEARANCE: check_appearance(
-                    target, named, belief, self._vocabulary, self.config.min_object_share
+                    target,
+                    named,
+                    belief,
+                    self._vocabulary,
+                    self.config.min_object_share,
+                    self.config.min_recognition_confidence,
                 ),
                 Criterion.CROSS_VIEW: cross_results[row],
                 Criterion.PHYSICAL: check_physical(self.profile, triplet.parameters),
-                Criterion.LABEL_ERROR: label_results[row],
+                Criterion.LABEL_ERROR: replace(label_results[row], margin=judged.margins[row]),
                 Criterion.KNOWLEDGE: check_knowledge(
-                    reading, triplet.parameters, belief, self.config.min_object_share
+                    reading,
+                    triplet.parameters,
+                    belief,
+                    self.config.min_object_share,
+                    self.config.min_recognition_confidence,
                 ),
             }
             reports.append(SampleReport(triplet.id, tuple(results[name] for name in Criterion)))
@@ -170,7 +196,12 @@ class ConsistencyChecker:
             dict(zip(self._object_labels, map(float, row), strict=True)) for row in pooled_objects
         ]
         predicted = np.stack([block.argmax(axis=1) for block in scores], axis=1).astype(np.int64)
-        return _Judged(beliefs, self._pooled(scores, triplets), predicted)
+        names = [spec.name for spec in self.profile.parameters]
+        margins = [
+            smallest_margin({name: block[row] for name, block in zip(names, scores, strict=True)})
+            for row in range(len(triplets))
+        ]
+        return _Judged(beliefs, self._pooled(scores, triplets), predicted, margins)
 
     def _pooled(
         self, scores: Sequence[FloatArray], triplets: Sequence[Triplet]

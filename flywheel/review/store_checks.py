@@ -1,19 +1,21 @@
 """The consistency checks on stored samples, against the store's canonical samples.
 
-The reference (the canonical training samples, with their stored photo embeddings) is fitted
-in a background thread on first need and swapped in whole when ready, so a request never waits
-for a fit;
-until the first fit is ready (or while the store has fewer than two canonical keys) a sample
-gets the checks that need no reference, ``instruction`` and ``physical``, and the others are
-reported as skipped with that reason.
+The reference (a checker fitted on the canonical training samples, with their stored photo
+embeddings) is fitted by ``scanhd worker`` whenever the canonical samples changed and stored in
+the database (:meth:`StoreChecker.update_reference`); the web workers load the newest one
+(:meth:`StoreChecker.sync`) and never fit. Until the first is stored (or while the store has
+fewer than two canonical keys) a sample gets the checks that need no reference, ``instruction``
+and ``physical``, and the others are reported as skipped with that reason.
+
+A reference is stored pickled: it is the checker's own state (memories, recogniser, the
+reference's embeddings), written only by the worker into the service's own database, which a
+deployment already trusts with its models and keys; a checksum catches damaged bytes.
 """
 
 from __future__ import annotations
 
-import contextlib
 import logging
-import os
-import threading
+import pickle
 from collections.abc import Sequence
 from typing import Any
 
@@ -25,6 +27,8 @@ from flywheel.checks.instruction import check_instruction
 from flywheel.checks.parser import parse_instruction
 from flywheel.checks.physical import check_physical
 from flywheel.checks.results import CheckResult
+from flywheel.store import check_references
+from flywheel.store.database import transaction
 from flywheel.store.embeddings import image_embeddings, text_embeddings
 from flywheel.store.models import Sample
 from flywheel.store.photos import PhotoStore
@@ -35,7 +39,6 @@ from scanhd.profile import SensorProfile
 logger = logging.getLogger("scanhd.checks")
 
 NO_REFERENCE = "no fitted reference of canonical samples yet"
-REFIT_NICENESS = 10
 
 
 class StoreChecker:
@@ -55,28 +58,83 @@ class StoreChecker:
         self._photos = photos
         self._config = config or CheckerConfig()
         self._checker: ConsistencyChecker | None = None
-        self._refresh_lock = threading.Lock()
+        self._reference_id: int | None = None
         self._texts: dict[str, FloatArray] = {}
-        """Instruction embeddings of earlier refits (used under the refresh lock only)."""
+        """Instruction embeddings of earlier fits (used by the fitting thread only)."""
 
     @property
     def fitted(self) -> bool:
         return self._checker is not None
 
-    def refresh(self, *, wait: bool = False) -> None:
-        """Refit the reference on the current canonical samples (in the background)."""
-        thread = threading.Thread(target=self._refit, name="checks-refit", daemon=True)
-        thread.start()
-        if wait:
-            thread.join()
+    @property
+    def reference_id(self) -> int | None:
+        """The stored reference in use, if any."""
+        return self._reference_id
+
+    def sync(self) -> None:
+        """Use the newest stored reference when it is not the one in use (a quick query when
+        nothing changed)."""
+        with self._sessions() as session:
+            newest = check_references.newest(session)
+            if newest is None or newest.id == self._reference_id:
+                return
+            data = check_references.read(session, newest.id)
+        if data is None:
+            return  # replaced or damaged meanwhile; the next sync takes the newer one
+        checker = pickle.loads(data)  # written by the worker; see the module docstring
+        if not isinstance(checker, ConsistencyChecker):
+            logger.error("stored consistency reference %d is not a checker, ignored", newest.id)
+            return
+        self._checker, self._reference_id = checker, newest.id
+        logger.info("consistency reference %d in use (%d samples)", newest.id, newest.samples)
+
+    def update_reference(self) -> bool:
+        """Fit and store a reference on the current canonical samples when they changed since
+        the newest stored one, else use that one; whether a fit ran. The fit yields the encoders
+        to other threads (a retrain in the same process)."""
+        with background(), self._sessions() as session, session.begin():
+            through_event = check_references.last_status_event(session)
+            stored = check_references.newest(session)
+            if stored is not None and stored.through_event >= through_event:
+                fresh = False
+            else:
+                fresh = True
+                rows = list(
+                    session.scalars(
+                        select(Sample)
+                        .where(Sample.status == "canonical", Sample.split == "train")
+                        .order_by(Sample.id)
+                    )
+                )
+                images = image_embeddings(session, rows, self._encoder, self._photos)
+        if not fresh:
+            self.sync()
+            return False
+        if len({row.key or row.id for row in rows}) < 2:
+            return False
+        with background():
+            texts = text_embeddings(self._encoder, [row.instruction for row in rows], self._texts)
+            checker = ConsistencyChecker(self._profile, self._config).fit(
+                [triplet_of(row) for row in rows], Embeddings(images, texts)
+            )
+            checker.fit_whole()
+        data = pickle.dumps(checker, protocol=pickle.HIGHEST_PROTOCOL)
+        with transaction(self._sessions) as session:
+            row = check_references.add(session, data, len(rows), through_event)
+        self._checker, self._reference_id = checker, row.id
+        logger.info(
+            "consistency reference %d fitted on %d canonical samples (%.1f MB)",
+            row.id,
+            len(rows),
+            len(data) / 1e6,
+        )
+        return True
 
     def check_sample(self, session: Session, sample: Sample) -> list[dict[str, Any]]:
         """Every criterion's result on one stored sample, as JSON."""
         triplet = triplet_of(sample)
         checker = self._checker
         if checker is None:
-            if not self._refresh_lock.locked():
-                self.refresh()  # fitted on first need, so idle workers spend nothing on it
             return [result.to_json() for result in self._without_reference(triplet)]
         embeddings = Embeddings(
             image_embeddings(session, [sample], self._encoder, self._photos),
@@ -98,35 +156,6 @@ class StoreChecker:
             [result.to_json() for result in report.results]
             for report in checker.check(triplets, embeddings)
         ]
-
-    def _refit(self) -> None:
-        with contextlib.suppress(OSError):
-            # A background fit must not slow the requests and retrains of this worker.
-            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), REFIT_NICENESS)
-        with self._refresh_lock, background():
-            try:
-                with self._sessions() as session, session.begin():
-                    rows = list(
-                        session.scalars(
-                            select(Sample)
-                            .where(Sample.status == "canonical", Sample.split == "train")
-                            .order_by(Sample.id)
-                        )
-                    )
-                    images = image_embeddings(session, rows, self._encoder, self._photos)
-                if len({row.key or row.id for row in rows}) < 2:
-                    return
-                triplets = [triplet_of(row) for row in rows]
-                texts = text_embeddings(
-                    self._encoder, [row.instruction for row in rows], self._texts
-                )
-                embeddings = Embeddings(images, texts)
-                self._checker = ConsistencyChecker(self._profile, self._config).fit(
-                    triplets, embeddings
-                )
-                logger.info("consistency reference fitted on %d canonical samples", len(rows))
-            except Exception:
-                logger.exception("the consistency reference could not be fitted")
 
     def _without_reference(self, triplet: Triplet) -> list[CheckResult]:
         results = {

@@ -118,11 +118,16 @@ class Heartbeat:
 
 def release(sessions: sessionmaker[Session], name: str, holder: str) -> None:
     with sessions() as session, session.begin():
-        session.execute(
-            update(Lease)
-            .where(Lease.name == name, Lease.holder == holder)
-            .values(holder=None, expires_at=None)
-        )
+        release_in(session, name, holder)
+
+
+def release_in(session: Session, name: str, holder: str) -> None:
+    """Release ``holder``'s lease inside the caller's transaction (with what it changes)."""
+    session.execute(
+        update(Lease)
+        .where(Lease.name == name, Lease.holder == holder)
+        .values(holder=None, expires_at=None)
+    )
 
 
 def held(sessions: sessionmaker[Session], name: str) -> str | None:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import time
-from datetime import timedelta
 from pathlib import Path
 from typing import Any
 
@@ -17,11 +16,12 @@ from app.bootstrap import prepare
 from app.main import create_app
 from app.settings import Settings
 from flywheel.importing import training_rows
-from flywheel.retraining import RETRAIN_LEASE
-from flywheel.store import keys, leases
+from flywheel.retraining import enqueue
+from flywheel.store import keys
 from flywheel.store.database import make_engine, session_factory, transaction
 from scanhd.dataset import MANIFEST, read_dataset
 from scanhd.profile import SensorProfile
+from tests.app.service.conftest import Service, worker_beside
 
 WRONG = {"measurement_range_x": ("full", "quarter"), "light_intensity": ("low", "high")}
 """Moves that make a label wrong: each level goes to the other end of its range."""
@@ -104,7 +104,10 @@ def test_reviewed_corrections_retrain_the_memories(
     as_reviewer, as_admin = {"X-API-Key": reviewer}, {"X-API-Key": admin}
     world = data / "world" / "small"
 
-    with TestClient(create_app(settings)) as client:
+    with (
+        TestClient(create_app(settings)) as client,
+        worker_beside(Service(client, {}, data)) as worker,
+    ):
         before = exact_share(client, as_admin, world, faults["truth"])
         caught: set[str] = set()
         while True:
@@ -138,7 +141,7 @@ def test_reviewed_corrections_retrain_the_memories(
         assert started.status_code == 202, started.text
         job = started.json()
         deadline = time.monotonic() + 120
-        while job["status"] == "running" and time.monotonic() < deadline:
+        while job["status"] in ("queued", "running") and time.monotonic() < deadline:
             time.sleep(0.5)
             job = client.get(f"/v1/models/retrain/{job['id']}", headers=as_admin).json()
         assert job["status"] == "promoted", job["report"]
@@ -159,16 +162,17 @@ def test_reviewed_corrections_retrain_the_memories(
         while True:
             jobs = client.get("/v1/models/retrain", headers=as_admin).json()["data"]
             full = [job for job in jobs if job["kind"] == "full"]
-            if full and full[0]["status"] != "running":
+            if full and full[0]["status"] not in ("queued", "running"):
                 break
             assert time.monotonic() < deadline, jobs
             time.sleep(0.5)
         assert full[0]["status"] in ("promoted", "rejected"), full[0]
         assert full[0]["parent_version"] == job["candidate_version"]
 
-        # Another replica's retrain holds the lease: this one refuses to start a second.
+        # Another replica queued a retrain: this one refuses to queue a second.
+        worker.stop()
         state = client.app.state.scanhd  # type: ignore[attr-defined]
-        assert leases.acquire(state.sessions, RETRAIN_LEASE, "replica-2", timedelta(minutes=1))
+        enqueue(state.sessions, "incremental", "replica-2")
         refused = client.post("/v1/models/retrain", headers=as_admin)
         assert refused.status_code == 409 and refused.json()["error"]["code"] == "conflict"
     assert after > before, (before, after)

@@ -19,8 +19,10 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.main import create_app
+from app.process_state import ProcessState
 from app.settings import Settings
 from app.state import ServiceState
+from app.worker import FlywheelWorker
 from flywheel.store import keys, versions
 from flywheel.store.database import make_engine, session_factory, sqlite_url, transaction, upgrade
 from flywheel.store.models import PhotoChunk
@@ -164,6 +166,29 @@ def running(
     app = create_app(Settings(data_dir=data_dir, database_url=url, **settings))
     with TestClient(app) as client:
         yield Service(client, service_keys, data_dir)
+
+
+@contextmanager
+def worker_beside(service: Service) -> Iterator[FlywheelWorker]:
+    """``scanhd worker``'s loops in this process, on the service's database, encoder and outage
+    log, for the block (``tests.app.service.worker_process`` starts a real one)."""
+    state = service.state
+    worker = FlywheelWorker(
+        ProcessState(
+            state.settings,
+            state.engine,
+            state.sessions,
+            state.profile,
+            state.encoder,
+            state.photos,
+            state.outage,
+        )
+    )
+    worker.start()
+    try:
+        yield worker
+    finally:
+        worker.stop()
 
 
 def role_keys(url: str) -> dict[str, str]:

@@ -60,6 +60,7 @@ def serving(
         "SCANHD_PORT": str(port),
         "SCANHD_WORKERS": "1",
         "SCANHD_RETRAIN_AFTER_SAMPLES": "0",
+        "SCANHD_RUN_WORKER": "false",  # a test that needs the worker asks for it
         **{f"SCANHD_{name.upper()}": str(value) for name, value in settings.items()},
     }
     environment.pop("PROMETHEUS_MULTIPROC_DIR", None)

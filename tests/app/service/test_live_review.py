@@ -11,6 +11,7 @@ import pytest
 from prometheus_client.parser import text_string_to_metric_families
 from sqlalchemy import select
 
+from app.live_reviews import LiveReviewTriage
 from flywheel.review.live import WINDOW
 from flywheel.store.models import RecommendationRecord, ReviewItem, utc_now
 from scanhd import artifact
@@ -40,17 +41,16 @@ def doubtful_model(model: Artifact) -> Artifact:
 
 @pytest.fixture
 def doubtful(backend: str, tmp_path: Path, doubtful_model: Artifact) -> Iterator[Service]:
-    """A service answering with the doubtful model, one live item per cell and hour, and a
-    triage thread that stays asleep so each test decides when the window closes."""
+    """A service answering with the doubtful model; no worker runs, so each test decides when
+    the window closes (with :func:`triage`)."""
     register(backend, doubtful_model, active=doubtful_model.version)
-    with running(
-        backend,
-        tmp_path / "data",
-        role_keys(backend),
-        review_live_per_hour=1,
-        review_live_poll_seconds=300,
-    ) as started:
+    with running(backend, tmp_path / "data", role_keys(backend)) as started:
         yield started
+
+
+def triage(service: Service) -> LiveReviewTriage:
+    """The worker's triage on the service's database, one live item per cell and hour."""
+    return LiveReviewTriage(service.state.sessions, per_hour=1)
 
 
 def not_queued(service: Service) -> Counter[str]:
@@ -73,7 +73,7 @@ def test_a_flagged_answer_becomes_an_item_only_after_its_response(
     answer_id = response.json()["recommendation_id"]
     with doubtful.session() as session:
         assert session.get_one(RecommendationRecord, answer_id).review_triage == "pending"
-    assert doubtful.state.live_reviews.run(utc_now() + WINDOW) == Counter(queued=1)
+    assert triage(doubtful).run(utc_now() + WINDOW) == Counter(queued=1)
     with doubtful.session() as session:
         item = session.scalars(select(ReviewItem)).one()
         record = session.get_one(RecommendationRecord, answer_id)
@@ -91,7 +91,7 @@ def test_live_answers_reach_the_queue_by_budget_once_per_pair_and_are_counted(
     answers += [doubtful.recommend(photos[0], cell_id="cell-07") for _ in range(2)]
     assert all(answer.status_code == 200 for answer in answers)
     assert doubtful.count(ReviewItem) == 0
-    decided = doubtful.state.live_reviews.run(utc_now() + WINDOW)
+    decided = triage(doubtful).run(utc_now() + WINDOW)
     assert decided == Counter(queued=1, budget=4, duplicate=2)
     with doubtful.session() as session:
         [item] = session.scalars(select(ReviewItem)).all()
@@ -107,5 +107,5 @@ def test_live_answers_reach_the_queue_by_budget_once_per_pair_and_are_counted(
     again = doubtful.recommend(queued_photo, cell_id="cell-08")
     fresh = doubtful.recommend(next(p for p in photos if p != queued_photo), cell_id="cell-08")
     assert again.status_code == fresh.status_code == 200
-    assert doubtful.state.live_reviews.run(utc_now() + WINDOW) == Counter(queued=1, duplicate=1)
+    assert triage(doubtful).run(utc_now() + WINDOW) == Counter(queued=1, duplicate=1)
     assert not_queued(doubtful) - before == Counter(budget=4, duplicate=3)

@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 from httpx import Response
 
-from app.flywheel_runtime import TRIGGER_POLL_S
+from app.worker import POLL_S
 from flywheel.store.database import upgrade
-from tests.app.service.conftest import Artifact, register, role_keys, running
+from tests.app.service.conftest import Artifact, register, role_keys, running, worker_beside
 from tests.postgres import running_server
 
 SUMMARY_S = 1.0
@@ -35,7 +35,10 @@ def test_an_outage_is_logged_once_when_it_starts_summarised_and_once_when_it_end
         upgrade(url)
         register(url, model, active=model.version)
         settings = {"model_poll_seconds": 0.2, "database_outage_summary_seconds": SUMMARY_S}
-        with running(url, tmp_path / "data", role_keys(url), **settings) as service:
+        with (
+            running(url, tmp_path / "data", role_keys(url), **settings) as service,
+            worker_beside(service),  # sharing the service's outage log
+        ):
             scanhd_logger = logging.getLogger("scanhd")  # it does not propagate to the root
             scanhd_logger.addHandler(caplog.handler)
             try:
@@ -47,7 +50,7 @@ def test_an_outage_is_logged_once_when_it_starts_summarised_and_once_when_it_end
                 assert models().status_code == 200
                 server.stop()
                 answers = [models() for _ in range(5)]
-                time.sleep(OUTAGE_S)  # the model follower and the retrain trigger keep trying
+                time.sleep(OUTAGE_S)  # the model follower and the worker's loops keep trying
                 server.start()
                 while (answer := models()).status_code != 200:
                     answers.append(answer)
@@ -76,8 +79,9 @@ def test_an_outage_is_logged_once_when_it_starts_summarised_and_once_when_it_end
     failures = ended[0].fields["failures"]  # type: ignore[attr-defined]
     assert failures["request"] == len(answers)
     assert failures["model follower"] >= OUTAGE_S / 0.2 / 2
-    # Backing off 1, 2, 4 ... s, the trigger tries a handful of times, not once a second.
-    assert 1 <= failures["retrain trigger"] <= 4 < OUTAGE_S / TRIGGER_POLL_S
+    # Backing off 1, 2, 4 ... s, the worker's loops try a handful of times, not once a second.
+    for loop in ("retrain", "consistency reference"):
+        assert 1 <= failures[loop] <= 4 < OUTAGE_S / POLL_S, failures
     # Nothing else warned once per attempt: every warning is the start or a summary.
     warnings = [r for r in records if r.levelno >= logging.WARNING]
     assert warnings == started + summaries

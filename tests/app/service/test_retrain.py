@@ -1,29 +1,43 @@
-"""The retrain endpoints on a service whose active model was trained outside the flywheel."""
+"""The retrain endpoints queue jobs that ``scanhd worker`` runs; the web workers serve the result.
+
+The active model was trained outside the flywheel, so a retrain from it is a full fit.
+"""
 
 from __future__ import annotations
 
 import os
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import httpx
 import pytest
 
 from flywheel.store import samples
 from flywheel.store.database import transaction
-from flywheel.store.photos import PhotoStore
-from tests.app.service.conftest import Artifact, Service, register, role_keys, running
+from tests.app.service.conftest import (
+    Artifact,
+    Service,
+    register,
+    role_keys,
+    running,
+    worker_beside,
+)
+from tests.app.service.worker_process import ROOT, start_worker, stop, working
 
-ROOT = Path(__file__).resolve().parents[3]
 HEARTBEAT_S, TAKEOVER_S = 0.25, 2.0
+ALWAYS_PROMOTED = {"retrain_tolerance_points": 100}
+"""A candidate's held-out answers may drop by anything: the tests need a promotion to follow."""
 
 
-def wait_for(service: Service, job: dict[str, Any]) -> dict[str, Any]:
-    deadline = time.monotonic() + 120
-    while job["status"] == "running":
+def wait_for(service: Service, job: dict[str, Any], within_s: float = 120) -> dict[str, Any]:
+    """The job once it ended (neither queued nor running)."""
+    deadline = time.monotonic() + within_s
+    while job["status"] in ("queued", "running"):
         assert time.monotonic() < deadline, job
         time.sleep(0.2)
         job = service.client.get(
@@ -35,7 +49,7 @@ def wait_for(service: Service, job: dict[str, Any]) -> dict[str, Any]:
 def add_canonical_samples(service: Service, photo: bytes) -> None:
     """Two canonical training samples of one photo, under keys of their own."""
     with transaction(service.state.sessions) as session:
-        sha256 = PhotoStore(service.data_dir / "photos").put(session, photo)
+        sha256 = service.state.photos.put(session, photo)
         for index in range(2):
             row = samples.add_sample(
                 session,
@@ -58,15 +72,22 @@ def add_canonical_samples(service: Service, photo: bytes) -> None:
             samples.set_status(session, row, "canonical", actor="test", reason="test")
 
 
+def post_retrain(service: Service, key: str = "admin") -> httpx.Response:
+    return service.client.post("/v1/models/retrain", headers=service.headers(key))
+
+
 def test_a_retrain_from_a_version_trained_elsewhere_is_full(service: Service, photo: bytes) -> None:
     add_canonical_samples(service, photo)
-    assert (
-        service.client.post("/v1/models/retrain", headers=service.headers("reviewer")).status_code
-        == 403
-    )
-    started = service.client.post("/v1/models/retrain", headers=service.headers("admin"))
+    assert post_retrain(service, "reviewer").status_code == 403
+    started = post_retrain(service)
     assert started.status_code == 202, started.text
-    job = wait_for(service, started.json())
+    assert started.json()["status"] == "queued"  # the web worker runs nothing itself
+    refused = post_retrain(service)
+    assert refused.status_code == 409, refused.text
+    assert refused.json()["error"]["code"] == "conflict"
+    assert "queued" in refused.json()["error"]["message"]
+    with worker_beside(service):
+        job = wait_for(service, started.json())
     # The registered model recorded no samples, so learning the store on top of it would
     # count what it may already have learned: the retrain ran as a full fit.
     assert job["kind"] == "full"
@@ -74,6 +95,45 @@ def test_a_retrain_from_a_version_trained_elsewhere_is_full(service: Service, ph
     assert job["report"]["changes"]["learned"] == 2
     listed = service.client.get("/v1/models/retrain", headers=service.headers("admin")).json()
     assert listed["data"][0]["id"] == job["id"]
+
+
+def test_of_two_retrain_requests_at_once_one_is_queued_and_one_refused(service: Service) -> None:
+    barrier = threading.Barrier(2)
+    answers: list[httpx.Response] = []
+
+    def request() -> None:
+        barrier.wait()
+        answers.append(post_retrain(service))
+
+    threads = [threading.Thread(target=request) for _ in range(2)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert sorted(answer.status_code for answer in answers) == [202, 409], answers
+    accepted = next(answer for answer in answers if answer.status_code == 202)
+    assert accepted.json()["status"] == "queued"
+    listed = service.client.get("/v1/models/retrain", headers=service.headers("admin")).json()
+    assert [job["id"] for job in listed["data"]] == [accepted.json()["id"]]
+
+
+def test_scanhd_worker_runs_a_queued_retrain_and_the_web_serves_its_model(
+    backend: str, tmp_path: Path, model: Artifact, photo: bytes
+) -> None:
+    register(backend, model, active=model.version)
+    data_dir = tmp_path / "data"
+    with running(backend, data_dir, role_keys(backend), model_poll_seconds=0.2) as service:
+        add_canonical_samples(service, photo)
+        with working(backend, data_dir, tmp_path / "worker.log", **ALWAYS_PROMOTED):
+            started = post_retrain(service)
+            assert started.status_code == 202, started.text
+            job = wait_for(service, started.json())
+            assert job["status"] == "promoted", job
+            deadline = time.monotonic() + 5
+            while service.client.get("/readyz").json()["model_version"] != job["candidate_version"]:
+                assert time.monotonic() < deadline, "the web worker did not follow the promotion"
+                time.sleep(0.1)
+        assert service.state.registry.current.version == job["candidate_version"]
 
 
 @pytest.fixture
@@ -91,8 +151,8 @@ def quick_takeover(backend: str, tmp_path: Path, model: Artifact) -> Iterator[Se
         yield started
 
 
-def start_retrain_process(service: Service) -> tuple[subprocess.Popen[str], str]:
-    """A process of its own that begins a retrain on the service's database; -> its job id."""
+def start_doomed_worker(service: Service) -> tuple[subprocess.Popen[str], str]:
+    """A process of its own that claims the queued retrain as a worker does; -> its job id."""
     settings = service.state.settings
     environment = {
         **os.environ,
@@ -110,44 +170,69 @@ def start_retrain_process(service: Service) -> tuple[subprocess.Popen[str], str]
     )
     assert process.stdout is not None
     job_id = process.stdout.readline().strip()
-    assert job_id, f"the retrain process ended with {process.wait()}"
+    assert job_id, f"the doomed worker claimed nothing ({process.poll()})"
     return process, job_id
 
 
-def test_a_killed_retrain_is_taken_over_once_its_heartbeat_stops(
-    quick_takeover: Service, photo: bytes
+def test_a_worker_killed_mid_retrain_has_its_job_retried_by_the_next(
+    quick_takeover: Service, photo: bytes, tmp_path: Path
 ) -> None:
     service = quick_takeover
-    add_canonical_samples(service, photo)
     admin = service.headers("admin")
-    process, doomed = start_retrain_process(service)
+    add_canonical_samples(service, photo)
+    queued = post_retrain(service)
+    assert queued.status_code == 202, queued.text
+    process, doomed = start_doomed_worker(service)
+    assert doomed == queued.json()["id"]
+    settings = service.state.settings
+    worker = start_worker(
+        settings.resolved_database_url(),
+        settings.data_dir,
+        tmp_path / "worker.log",
+        retrain_heartbeat_seconds=HEARTBEAT_S,
+        retrain_takeover_seconds=TAKEOVER_S,
+        **ALWAYS_PROMOTED,
+    )
     try:
-        # Alive, its heartbeat keeps the lease well past the takeover time.
+        # While the doomed worker's heartbeat beats, the other worker runs nothing.
         time.sleep(2 * TAKEOVER_S)
-        refused = service.client.post("/v1/models/retrain", headers=admin)
+        listed = service.client.get("/v1/models/retrain", headers=admin).json()["data"]
+        assert [(row["id"], row["status"]) for row in listed] == [(doomed, "running")]
+        refused = post_retrain(service)
         assert refused.status_code == 409, refused.text
-    finally:
+
         process.kill()  # SIGKILL: no cleanup runs
         process.wait()
-    assert (
-        service.client.get(f"/v1/models/retrain/{doomed}", headers=admin).json()["status"]
-        == "running"
-    )
-
-    time.sleep(TAKEOVER_S + HEARTBEAT_S)
-    started = service.client.post("/v1/models/retrain", headers=admin)
-    assert started.status_code == 202, started.text
-    job = wait_for(service, started.json())
-    assert job["status"] in ("promoted", "rejected"), job
-
-    abandoned = service.client.get(f"/v1/models/retrain/{doomed}", headers=admin).json()
+        killed_at = time.monotonic()
+        deadline = killed_at + TAKEOVER_S + 10
+        while (retry_id := _job(service, doomed)["report"].get("retried_by")) is None:
+            assert time.monotonic() < deadline, _job(service, doomed)
+            time.sleep(0.1)
+        retry = wait_for(service, _job(service, retry_id))
+    finally:
+        process.kill()
+        stop(worker)
+    assert retry["status"] == "promoted", retry
+    assert (retry["retries"], retry["kind"], retry["started_by"]) == (doomed, "full", "admin")
+    abandoned = _job(service, doomed)
     assert abandoned["status"] == "abandoned"
     assert abandoned["finished_at"] is not None
     assert abandoned["report"]["abandoned"]["at"]
     assert "heartbeat" in abandoned["report"]["abandoned"]["reason"]
-    assert job["id"] in abandoned["report"]["abandoned"]["reason"]
     listed = service.client.get("/v1/models/retrain", headers=admin).json()["data"]
     assert [(row["id"], row["status"]) for row in listed] == [
-        (job["id"], job["status"]),
+        (retry["id"], "promoted"),
         (doomed, "abandoned"),
     ]
+    # The promoted retry is served by the web worker (it follows the registry's poll).
+    deadline = time.monotonic() + 5
+    while service.client.get("/readyz").json()["model_version"] != retry["candidate_version"]:
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+
+
+def _job(service: Service, job_id: str) -> dict[str, Any]:
+    answer = service.client.get(f"/v1/models/retrain/{job_id}", headers=service.headers("admin"))
+    assert answer.status_code == 200, answer.text
+    job: dict[str, Any] = answer.json()
+    return job

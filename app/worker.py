@@ -1,0 +1,203 @@
+"""``scanhd worker``: the one process that fits and decides in the background, off the web workers.
+
+It takes its work from the database: the retrain jobs the service queued (one at a time across
+every worker, under the ``retrain`` lease), the retrain trigger's policy (an incremental retrain
+once enough samples changed, a full one after an incremental that could not unlearn), the
+consistency reference (refitted and stored whenever the canonical samples changed) and the live
+review triage. The web workers only serve, queue jobs and load what this process stored: the
+promoted model through the registry's poll, the reference through the checker's.
+
+It runs at a lower CPU priority with one BLAS thread, so a fit takes the cores the web workers
+leave idle. SIGTERM puts a running retrain back in the queue and ends the process; a worker killed
+outright leaves its job ``running`` until the lease expires
+(``SCANHD_RETRAIN_TAKEOVER_SECONDS`` after its last heartbeat), then the next worker marks it
+``abandoned`` and runs a retry. While the database is unreachable each loop backs off (doubling
+its wait up to ``BACKOFF_MAX_S``) and reports to the :class:`OutageLog`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import logging
+import os
+import signal
+import socket
+import threading
+import time
+from collections.abc import Callable, Sequence
+
+from sqlalchemy import func, select
+from sqlalchemy.exc import SQLAlchemyError
+from threadpoolctl import threadpool_limits
+
+from app.live_reviews import LiveReviewTriage
+from app.observability import configure_logging
+from app.process_state import ProcessState, build_process_state
+from app.settings import Settings, get_settings
+from flywheel.errors import ConflictError
+from flywheel.retraining import Retrainer, Started, claim, enqueue, requeue
+from flywheel.review.store_checks import StoreChecker
+from flywheel.store.models import RetrainJob, SampleEvent
+
+logger = logging.getLogger("scanhd.worker")
+
+POLL_S = 1.0
+"""How often the worker looks for a queued retrain, a due one and a changed canonical set."""
+BACKOFF_MAX_S = 30.0
+"""Longest wait between a loop's attempts while they fail: a retrain that starts 30 s late loses
+nothing."""
+STOP_WAIT_S = 5.0
+"""How long a stopping worker waits for a loop to finish its step (a triage, a query)."""
+NICENESS = 10
+"""The worker's CPU priority below the web workers': a fit must not slow their answers."""
+
+
+class FlywheelWorker:
+    """The worker's loops, each in a thread of its own; :meth:`stop` ends them."""
+
+    def __init__(self, base: ProcessState) -> None:
+        self._base = base
+        self._settings = base.settings
+        self._name = f"worker {socket.gethostname()}:{os.getpid()}"
+        self._policy = self._settings.retrain_policy()
+        self.retrainer = Retrainer(
+            base.sessions, base.encoder, base.profile, base.photos, self._policy
+        )
+        self.checker = StoreChecker(base.sessions, base.encoder, base.profile, base.photos)
+        self.triage = LiveReviewTriage(base.sessions, self._settings.review_live_per_hour)
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._current: Started | None = None
+        self._last_finished = time.monotonic()
+        self._threads: list[threading.Thread] = []
+
+    def start(self) -> None:
+        loops: list[tuple[str, Callable[[], object], float]] = [
+            ("retrain", self.retrain_step, POLL_S),
+            ("consistency reference", self.checker.update_reference, POLL_S),
+            ("live review triage", self.triage.run, self._settings.review_live_poll_seconds),
+        ]
+        for name, step, every in loops:
+            thread = threading.Thread(
+                target=self._loop, args=(name, step, every), name=name, daemon=True
+            )
+            thread.start()
+            self._threads.append(thread)
+        logger.info("worker running", extra={"fields": {"worker": self._name}})
+
+    def stop(self) -> None:
+        """End the loops; a retrain in progress goes back to the queue for the next worker."""
+        self._stop.set()
+        with self._lock:
+            started, self._current = self._current, None
+        if started is not None:
+            requeue(self._base.sessions, started)
+            logger.info("retrain job %s returned to the queue", started.job_id)
+        for thread in self._threads:
+            # A retrain cut short this way can store nothing; its thread is not waited for.
+            thread.join(timeout=STOP_WAIT_S)
+
+    def retrain_step(self) -> None:
+        """Run the next queued retrain (queueing one first when the trigger's policy says so)."""
+        started = claim(self._base.sessions, self._policy, self._name)
+        if started is None and self._due():
+            with contextlib.suppress(ConflictError):  # one is queued or running already
+                enqueue(self._base.sessions, "incremental", "auto")
+            started = claim(self._base.sessions, self._policy, self._name)
+        if started is None:
+            return
+        with self._lock:
+            if self._stop.is_set():
+                requeue(self._base.sessions, started)
+                return
+            self._current = started
+        job = self.retrainer.execute(started)
+        with self._lock:
+            self._current = None
+        self._last_finished = time.monotonic()
+        logger.info(
+            "retrain finished",
+            extra={
+                "fields": {"job": job.id, "status": job.status, "version": job.candidate_version}
+            },
+        )
+        if job.kind == "incremental" and job.report.get("changes", {}).get("needs_full_retrain"):
+            # Rejected samples learned inside a full fit have no recorded contribution to
+            # subtract; the correction is served now, and a full fit removes them next.
+            try:
+                enqueue(self._base.sessions, "full", "auto: rejected samples from a full fit")
+            except ConflictError:
+                logger.info("a full retrain is due; another retrain is queued or running")
+
+    def _loop(self, name: str, step: Callable[[], object], every: float) -> None:
+        backoff = 0.0
+        while not self._stop.wait(backoff or every):
+            try:
+                step()
+                self._base.outage.recovered()
+                backoff = 0.0
+            except SQLAlchemyError as exc:
+                self._base.outage.failed(name, exc)
+                backoff = min(2 * backoff or every, BACKOFF_MAX_S)
+            except Exception:
+                logger.exception("%s failed", name)
+                backoff = min(2 * backoff or every, BACKOFF_MAX_S)
+
+    def _due(self) -> bool:
+        settings = self._settings
+        if not (settings.retrain_after_samples or settings.retrain_every_minutes):
+            return False
+        pending = self._pending_changes()
+        if not pending:
+            return False
+        if settings.retrain_after_samples and pending >= settings.retrain_after_samples:
+            return True
+        period = settings.retrain_every_minutes * 60
+        return bool(period) and time.monotonic() - self._last_finished >= period
+
+    def _pending_changes(self) -> int:
+        """Samples that became canonical or rejected since the last retrain started."""
+        with self._base.sessions() as session:
+            since = session.scalar(select(func.max(RetrainJob.started_at)))
+            query = select(SampleEvent.changes).where(SampleEvent.action == "status")
+            if since is not None:
+                query = query.where(SampleEvent.at > since)
+            changes = session.scalars(query).all()
+        return sum(1 for change in changes if change["status"][1] in ("canonical", "rejected"))
+
+
+def run_worker(settings: Settings, *, stop_with_parent: bool = False) -> None:
+    """``scanhd worker``: run until SIGTERM or SIGINT (or, as ``scanhd serve``'s child, until
+    that parent is gone, even killed outright)."""
+    configure_logging(settings.log_level)
+    with contextlib.suppress(OSError):
+        os.nice(NICENESS)
+    parent = os.getppid()
+    stopping = threading.Event()
+    for number in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(number, lambda *_: stopping.set())
+    with threadpool_limits(limits=1, user_api="blas"):
+        base = build_process_state(settings)
+        worker = FlywheelWorker(base)
+        worker.start()
+        while not stopping.wait(1.0):
+            if stop_with_parent and os.getppid() != parent:
+                logger.warning("scanhd serve is gone; the worker stops")
+                break
+        worker.stop()
+        base.engine.dispose()
+    logger.info("worker stopped")
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m app.worker", description=__doc__)
+    parser.add_argument(
+        "--stop-with-parent", action="store_true", help="stop when the parent process ends"
+    )
+    arguments = parser.parse_args(argv)
+    run_worker(get_settings(), stop_with_parent=arguments.stop_with_parent)
+
+
+if __name__ == "__main__":
+    main()
