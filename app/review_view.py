@@ -9,7 +9,9 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from app.reviewing import ItemRows, item_rows
+from flywheel.checks.margins import ParameterMargin
 from flywheel.review.groups import ReviewGroup
+from flywheel.review.margins import item_margin
 from flywheel.review.verdicts import FeedbackNote, VerdictInput, ViewVerdict, recommended_levels
 from flywheel.store.keys import Caller
 from flywheel.store.models import utc_now
@@ -40,6 +42,8 @@ class ItemView:
     proposed_instruction: str
     """What the revise form's instruction starts with: the suggested one, else the current."""
     held_by_caller: bool
+    closest: ParameterMargin | None
+    """The model's smallest parameter margin on the item, with its parameter."""
 
 
 def current_parameters(rows: ItemRows) -> dict[str, Any]:
@@ -72,7 +76,8 @@ def item_view(rows: ItemRows, profile: SensorProfile, caller: Caller) -> ItemVie
         and (item.lease_expires_at is None or item.lease_expires_at > utc_now())
     )
     instruction = (suggestion or {}).get("instruction") or rows.subject.instruction
-    return ItemView(rows, parameters, suggestion, instruction, held)
+    closest = item_margin(rows.sample, rows.recommendation)
+    return ItemView(rows, parameters, suggestion, instruction, held, closest)
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,10 @@ objects that have it hold at least ``min_share`` of that belief, so a confusion 
 similar objects never fails a target both have. Target vocabularies are the knowledge base's
 for its objects and, for objects it does not describe (a plant's own parts), the targets the
 reference's slots use on them. Generic targets fit every object.
+
+The belief is used only when the recogniser is confident for the key: its likeliest object
+holds at least ``min_confidence`` of it. Below that the check notes that the object was not
+recognised with confidence and passes, since a wrong recognition would fail a correct label.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ Belief = Mapping[str, float]
 """Object label -> probability that the photo shows it, summing to 1."""
 
 NO_LABELS = "the reference has no object labels to recognise the photo by"
+NOT_RECOGNISED = "object not recognised with confidence"
 
 
 class Vocabulary:
@@ -55,12 +60,28 @@ def describe_belief(belief: Belief, top: int = 2) -> str:
     return ", ".join(f"{label} ({share:.0%})" for label, share in ranked if share >= 0.005)
 
 
+def recognised(belief: Belief, min_confidence: float) -> str | None:
+    """The likeliest object when it holds at least ``min_confidence`` of ``belief``, else None."""
+    if not belief:
+        return None
+    top = max(belief, key=lambda label: belief[label])
+    return top if belief[top] >= min_confidence else None
+
+
+def not_recognised_reason(belief: Belief, min_confidence: float) -> str:
+    return (
+        f"the photo looks like {describe_belief(belief)}, less than the {min_confidence:.0%} "
+        "on one object needed to judge by it"
+    )
+
+
 def check_appearance(
     target: str | None,
     named_object: str | None,
     belief: Belief,
     vocabulary: Vocabulary,
     min_share: float,
+    min_confidence: float,
 ) -> CheckResult:
     """Whether ``target`` (from the instruction) can be on the object the photo shows.
 
@@ -82,6 +103,8 @@ def check_appearance(
             f"its targets are {_listing(named_object, vocabulary)}",
             0.0,
         )
+    if recognised(belief, min_confidence) is None:
+        return CheckResult.skip(NAME, NOT_RECOGNISED, not_recognised_reason(belief, min_confidence))
     if named_object is not None and belief.get(named_object, 0.0) < min_share:
         return CheckResult.fail(
             NAME,

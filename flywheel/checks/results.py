@@ -8,6 +8,8 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
 
+from flywheel.checks.margins import ParameterMargin
+
 
 class Criterion(StrEnum):
     """The named checks of ``C(t, o, s, theta)``; the values are the JSON names."""
@@ -35,6 +37,8 @@ class CheckResult:
     cause: str
     score: float | None = None
     skipped: bool = False
+    margin: ParameterMargin | None = None
+    """The model's closest call on the sample (set by the check that scores it with memories)."""
 
     @classmethod
     def ok(cls, name: Criterion, reason: str, score: float | None = None) -> CheckResult:
@@ -51,7 +55,7 @@ class CheckResult:
         return cls(name, True, reason, cause, None, skipped=True)
 
     def to_json(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "name": self.name.value,
             "passed": self.passed,
             "skipped": self.skipped,
@@ -59,6 +63,9 @@ class CheckResult:
             "reason": self.reason,
             "score": self.score,
         }
+        if self.margin is not None:
+            out["margin"] = self.margin.to_json()
+        return out
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ from flywheel.checks.checker import ConsistencyChecker
 from flywheel.checks.results import Criterion, summarise
 from flywheel.checks.triplets import Embeddings, Triplet
 from scanhd.profile import SensorProfile
+from tests.flywheel.checks.conftest import CANONICAL, SOLDER_SLOTS
 
 
 @pytest.fixture(scope="module")
@@ -83,3 +84,75 @@ def test_a_reference_needs_two_keys(
         ConsistencyChecker(profile).fit(
             [small_triplets[row] for row in one_key], small_embeddings.rows(one_key)
         )
+
+
+def _key_seen_as(
+    objects: list[str],
+    parameters: dict[str, object],
+    small_triplets: tuple[Triplet, ...],
+    small_embeddings: Embeddings,
+) -> tuple[list[Triplet], Embeddings]:
+    """A new key asking for the solder joints (pcb_green's, canonical ``parameters``) whose 27
+    views are photos of ``objects`` in turn: each view plainly shows one of them."""
+    rows_of = {
+        name: [row for row, t in enumerate(small_triplets) if t.object == name] for name in objects
+    }
+    rows = [rows_of[objects[view % len(objects)]][view // len(objects)] for view in range(27)]
+    views = [
+        Triplet(f"new-{view}", "check the solder joints up close", parameters, SOLDER_SLOTS, "new")
+        for view in range(27)
+    ]
+    return views, small_embeddings.rows(rows)
+
+
+def test_a_key_the_recogniser_is_not_confident_about_gets_a_note_not_a_failure(
+    checker: ConsistencyChecker, small_triplets: tuple[Triplet, ...], small_embeddings: Embeddings
+) -> None:
+    # Every view is recognised on its own, but as a caliper or a screwdriver by turns: pooled
+    # over the key, neither object holds the belief the object checks need to judge by it.
+    views, embeddings = _key_seen_as(
+        ["caliper_aluminium", "screwdriver_steel"], CANONICAL, small_triplets, small_embeddings
+    )
+    for report in checker.check(views, embeddings):
+        appearance = report.result(Criterion.APPEARANCE)
+        assert appearance.passed and appearance.skipped
+        assert appearance.cause == "object not recognised with confidence"
+        assert "caliper_aluminium" in appearance.reason and "screwdriver_steel" in appearance.reason
+        knowledge = report.result(Criterion.KNOWLEDGE)
+        assert knowledge.passed
+        assert "(object not recognised with confidence" in knowledge.reason
+
+
+def test_a_wrong_label_is_still_caught_with_or_without_a_confident_recognition(
+    checker: ConsistencyChecker, small_triplets: tuple[Triplet, ...], small_embeddings: Embeddings
+) -> None:
+    seen_as_caliper, embeddings = _key_seen_as(
+        ["caliper_aluminium"], CANONICAL, small_triplets, small_embeddings
+    )
+    for report in checker.check(seen_as_caliper, embeddings):
+        appearance = report.result(Criterion.APPEARANCE)
+        assert not appearance.passed and appearance.cause == "target not on the object seen"
+    # Parameters canonical for no object that has solder joints fail without any recognition.
+    wrong = {**CANONICAL, "exposure_time": 240, "light_intensity": "high"}
+    not_sure, embeddings = _key_seen_as(
+        ["caliper_aluminium", "screwdriver_steel"], wrong, small_triplets, small_embeddings
+    )
+    for report in checker.check(not_sure, embeddings):
+        knowledge = report.result(Criterion.KNOWLEDGE)
+        assert not knowledge.passed
+        assert knowledge.cause == "parameters fit no object with the target"
+        assert "exposure_time is 240 but the rules give 120" in knowledge.reason
+
+
+def test_every_report_names_the_memories_closest_call(
+    checker: ConsistencyChecker,
+    profile: SensorProfile,
+    small_triplets: tuple[Triplet, ...],
+    small_embeddings: Embeddings,
+) -> None:
+    names = {spec.name for spec in profile.parameters}
+    (report,) = checker.check([replace(small_triplets[0], id="new")], small_embeddings.rows([0]))
+    closest = report.result(Criterion.LABEL_ERROR).margin
+    assert closest is not None and closest.parameter in names and closest.margin >= 0
+    recorded = report.to_json()["checks"][list(Criterion).index(Criterion.LABEL_ERROR)]
+    assert recorded["margin"] == {"parameter": closest.parameter, "margin": closest.margin}

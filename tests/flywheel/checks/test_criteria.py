@@ -114,22 +114,22 @@ def test_physical_applies_the_exposure_limit_of_the_profile() -> None:
 
 def test_appearance_passes_a_target_of_the_object_seen() -> None:
     result = check_appearance(
-        "solder joints", None, {"pcb_green": 0.9, "wrench_chrome": 0.1}, NO_PLANT, 0.1
+        "solder joints", None, {"pcb_green": 0.9, "wrench_chrome": 0.1}, NO_PLANT, 0.1, 0.9
     )
     assert result.passed and result.score == pytest.approx(0.9)
 
 
 def test_appearance_passes_a_target_two_confused_objects_share() -> None:
     belief = {"pcb_green": 0.5, "pcb_blue": 0.5}
-    assert check_appearance("mounting holes", None, belief, NO_PLANT, 0.1).passed
+    assert check_appearance("mounting holes", None, belief, NO_PLANT, 0.1, 0.9).passed
     assert not check_appearance(
-        "USB connector", None, {"pcb_blue": 0.95, "pcb_green": 0.05}, NO_PLANT, 0.1
+        "USB connector", None, {"pcb_blue": 0.95, "pcb_green": 0.05}, NO_PLANT, 0.1, 0.9
     ).passed
 
 
 def test_appearance_fails_a_target_the_object_seen_lacks() -> None:
     result = check_appearance(
-        "jaw", None, {"phone_matte": 0.97, "wrench_chrome": 0.03}, NO_PLANT, 0.1
+        "jaw", None, {"phone_matte": 0.97, "wrench_chrome": 0.03}, NO_PLANT, 0.1, 0.9
     )
     assert not result.passed and result.cause == "target not on the object seen"
     assert "the photo looks like phone_matte (97%), wrench_chrome (3%)" in result.reason
@@ -137,7 +137,7 @@ def test_appearance_fails_a_target_the_object_seen_lacks() -> None:
 
 
 def test_appearance_fails_a_target_the_named_object_lacks() -> None:
-    result = check_appearance("jaw", "phone_matte", {"phone_matte": 1.0}, NO_PLANT, 0.1)
+    result = check_appearance("jaw", "phone_matte", {"phone_matte": 1.0}, NO_PLANT, 0.1, 0.9)
     assert not result.passed and result.cause == "target not on the named object"
     assert "the instruction names phone_matte, which has no 'jaw'" in result.reason
 
@@ -149,12 +149,13 @@ def test_appearance_fails_when_the_photo_rules_out_the_named_object() -> None:
         {"wrench_chrome": 0.99, "screwdriver_steel": 0.01},
         NO_PLANT,
         0.1,
+        0.9,
     )
     assert not result.passed and result.cause == "named object not seen"
 
 
 def test_generic_targets_fit_every_object() -> None:
-    result = check_appearance("outer contour", None, {"plant_bracket": 1.0}, NO_PLANT, 0.1)
+    result = check_appearance("outer contour", None, {"plant_bracket": 1.0}, NO_PLANT, 0.1, 0.9)
     assert result.passed and "generic" in result.reason
 
 
@@ -165,15 +166,17 @@ def test_appearance_learns_a_plant_objects_targets_from_its_reference() -> None:
     ]
     vocabulary = Vocabulary.from_reference(reference)
     assert check_appearance(
-        "weld seam", None, {"plant_bracket": 0.9, "plant_flange": 0.1}, vocabulary, 0.1
+        "weld seam", None, {"plant_bracket": 0.9, "plant_flange": 0.1}, vocabulary, 0.1, 0.9
     ).passed
-    result = check_appearance("weld seam", None, {"plant_flange": 1.0}, vocabulary, 0.1)
+    result = check_appearance("weld seam", None, {"plant_flange": 1.0}, vocabulary, 0.1, 0.9)
     assert not result.passed and "'bolt hole'" in result.reason
 
 
 def test_knowledge_passes_canonical_parameters_and_fails_others_with_the_rule() -> None:
-    assert check_knowledge(SOLDER, CANONICAL, {"pcb_green": 1.0}, 0.1).passed
-    result = check_knowledge(SOLDER, {**CANONICAL, "exposure_time": 60}, {"pcb_green": 1.0}, 0.1)
+    assert check_knowledge(SOLDER, CANONICAL, {"pcb_green": 1.0}, 0.1, 0.9).passed
+    result = check_knowledge(
+        SOLDER, {**CANONICAL, "exposure_time": 60}, {"pcb_green": 1.0}, 0.1, 0.9
+    )
     assert not result.passed and result.score == 1.0
     assert "exposure_time is 60 but the rules give 120" in result.reason
     assert "a small mixed region of pcb_green" in result.reason
@@ -190,17 +193,51 @@ def test_knowledge_accepts_the_rules_of_any_plausible_object() -> None:
         "light_intensity": "normal",
     }
     belief = {"wrench_chrome": 0.6, "screwdriver_steel": 0.4}
-    assert check_knowledge(look, on_screwdriver, belief, 0.1).passed
+    assert check_knowledge(look, on_screwdriver, belief, 0.1, 0.9).passed
     assert not check_knowledge(
-        look, on_screwdriver, {"wrench_chrome": 0.95, "screwdriver_steel": 0.05}, 0.1
+        look, on_screwdriver, {"wrench_chrome": 0.95, "screwdriver_steel": 0.05}, 0.1, 0.9
     ).passed
 
 
+def test_an_object_not_recognised_with_confidence_is_a_note_not_a_failure() -> None:
+    # The photo looks like a phone or a wrench, neither with 90%: the solder joints and the
+    # green PCB's parameters are not judged by either.
+    belief = {"phone_matte": 0.6, "wrench_chrome": 0.35, "pcb_green": 0.05}
+    appearance = check_appearance("solder joints", None, belief, NO_PLANT, 0.1, 0.9)
+    assert appearance.passed and appearance.skipped
+    assert appearance.cause == "object not recognised with confidence"
+    assert "phone_matte (60%), wrench_chrome (35%), less than the 90%" in appearance.reason
+    knowledge = check_knowledge(SOLDER_UNNAMED, CANONICAL, belief, 0.1, 0.9)
+    assert knowledge.passed and not knowledge.skipped
+    assert "on pcb_green (object not recognised with confidence" in knowledge.reason
+    # Confident, the same belief on the phone alone fails both.
+    sure = {"phone_matte": 0.95, "pcb_green": 0.05}
+    assert not check_appearance("solder joints", None, sure, NO_PLANT, 0.1, 0.9).passed
+    assert check_knowledge(SOLDER_UNNAMED, CANONICAL, sure, 0.1, 0.9).cause == (
+        "target not on the object"
+    )
+
+
+def test_without_a_confident_object_knowledge_fails_what_no_object_with_the_target_allows() -> None:
+    belief = {"phone_matte": 0.6, "wrench_chrome": 0.35, "pcb_green": 0.05}
+    wrong = {**CANONICAL, "exposure_time": 240}
+    result = check_knowledge(SOLDER_UNNAMED, wrong, belief, 0.1, 0.9)
+    assert not result.passed and result.cause == "parameters fit no object with the target"
+    assert "exposure_time is 240 but the rules give 120" in result.reason
+    assert "objects that have 'solder joints'" in result.reason
+    # Much belief on an object the knowledge base does not describe: no rule is applied.
+    plant = {"plant_bracket": 0.5, "pcb_green": 0.5}
+    skipped = check_knowledge(SOLDER_UNNAMED, wrong, plant, 0.1, 0.9)
+    assert skipped.skipped and skipped.cause == "object not recognised with confidence"
+
+
 def test_knowledge_is_skipped_for_objects_the_knowledge_base_does_not_describe() -> None:
-    result = check_knowledge(SOLDER_UNNAMED, CANONICAL, {"plant_bracket": 1.0}, 0.1)
+    result = check_knowledge(SOLDER_UNNAMED, CANONICAL, {"plant_bracket": 1.0}, 0.1, 0.9)
     assert result.passed and result.skipped
     assert "plant_bracket (100%), which the knowledge base does not describe" in result.reason
-    unreadable = check_knowledge(Unreadable("names no region"), CANONICAL, {"pcb_green": 1.0}, 0.1)
+    unreadable = check_knowledge(
+        Unreadable("names no region"), CANONICAL, {"pcb_green": 1.0}, 0.1, 0.9
+    )
     assert unreadable.skipped and unreadable.cause == "instruction unreadable"
 
 

@@ -25,13 +25,15 @@ from scanhd.encoders.cache import EmbeddingCache
 from scanhd.profile import SensorProfile
 
 DESIGNED_FOR = {
-    FaultKind.WRONG_PARAMETERS: Criterion.KNOWLEDGE,
-    FaultKind.CONTRADICTING_INSTRUCTION: Criterion.INSTRUCTION,
-    FaultKind.FOREIGN_TARGET: Criterion.APPEARANCE,
-    FaultKind.OUT_OF_PROFILE: Criterion.PHYSICAL,
-    FaultKind.ODD_VIEW: Criterion.CROSS_VIEW,
+    FaultKind.WRONG_PARAMETERS: (Criterion.KNOWLEDGE,),
+    FaultKind.CONTRADICTING_INSTRUCTION: (Criterion.INSTRUCTION,),
+    FaultKind.FOREIGN_TARGET: (Criterion.APPEARANCE, Criterion.KNOWLEDGE),
+    FaultKind.OUT_OF_PROFILE: (Criterion.PHYSICAL,),
+    FaultKind.ODD_VIEW: (Criterion.CROSS_VIEW,),
 }
-"""The criterion built to catch each kind of fault."""
+"""The criteria built to catch each kind of fault. A foreign target is appearance's when the
+object is recognised with confidence; otherwise knowledge's, since no object that has the
+target is scanned with the parameters of the object's own region."""
 
 
 def _run(
@@ -75,8 +77,10 @@ def _table(
 def test_injected_faults_are_caught_with_few_false_alarms(profile: SensorProfile) -> None:
     reports, faults = _run(profile, seed=1)
     table = _table(reports, faults)
-    for kind, criterion in DESIGNED_FOR.items():
-        assert table[kind.value][criterion.value] >= 0.95, (kind, table[kind.value])
+    for kind, criteria in DESIGNED_FOR.items():
+        faulty = [report for report in reports if faults.get(report.sample_id) is kind]
+        caught = np.mean([any(c in report.failed for c in criteria) for report in faulty])
+        assert caught >= 0.95, (kind, table[kind.value])
     for criterion in Criterion:
         assert table["clean"][criterion.value] <= 0.05, (criterion, table["clean"])
 
