@@ -41,7 +41,7 @@ def group_public(session: Session, group: groups.ReviewGroup) -> ReviewGroupPubl
     now = utc_now()
     views = [item_rows(session, item) for item in group.items]
     expiries = [item.lease_expires_at for item in group.items if item.lease_expires_at]
-    holder = group.holder(now)
+    holder, closest = group.holder(now), group.closest
     return ReviewGroupPublic(
         key=group.key,
         object_id=group.object_id,
@@ -49,6 +49,8 @@ def group_public(session: Session, group: groups.ReviewGroup) -> ReviewGroupPubl
         sources=sorted(group.sources),
         criteria=sorted(group.criteria),
         priority=group.priority,
+        margin=closest.margin if closest is not None else None,
+        margin_parameter=closest.parameter if closest is not None else None,
         claimed_by=holder,
         lease_expires_at=min(expiries) if holder is not None and expiries else None,
         views=[review_item_public(rows.item, rows.sample, rows.recommendation) for rows in views],

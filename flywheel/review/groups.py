@@ -9,14 +9,16 @@ one conditional UPDATE, so of two verdicts sent at once exactly one closes the g
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from datetime import datetime, timedelta
 
 from sqlalchemy import and_, func, or_, select, update
 from sqlalchemy.orm import Session, aliased
 
+from flywheel.checks.margins import ParameterMargin
 from flywheel.errors import ConflictError, InvalidInputError, NotFoundError
+from flywheel.review.margins import item_margin
 from flywheel.review.queue import DEFAULT_LEASE, available
 from flywheel.store.models import Feedback, RecommendationRecord, ReviewItem, Sample, utc_now
 
@@ -55,15 +57,24 @@ class ReviewGroup:
     items: tuple[ReviewItem, ...]
     object_id: str | None
     cells: frozenset[str] = field(default_factory=frozenset)
+    margins: Mapping[str, ParameterMargin | None] = field(default_factory=dict)
+    """Each view's smallest parameter margin (:func:`item_margin`), by item id."""
 
     @property
     def priority(self) -> int:
         return max(item.priority for item in self.items)
 
     @property
-    def margin(self) -> float:
-        """How sure the model is of the least sure view (smaller is less sure)."""
-        return -max(item.uncertainty for item in self.items)
+    def closest(self) -> ParameterMargin | None:
+        """The model's closest call over all views: the smallest margin, parameter named."""
+        known = [margin for margin in self.margins.values() if margin is not None]
+        return min(known, key=lambda margin: margin.margin, default=None)
+
+    @property
+    def doubt(self) -> tuple[bool, float]:
+        """Sorts the least sure first, and keys without model scores after every other."""
+        closest = self.closest
+        return (closest is None, closest.margin if closest is not None else 0.0)
 
     @property
     def sources(self) -> frozenset[str]:
@@ -106,9 +117,9 @@ def list_groups(
         if group.holder(now) is None and selection.admits(group)
     ]
     if sort == "margin":
-        groups.sort(key=lambda group: (group.margin, -group.priority, group.created_at))
+        groups.sort(key=lambda group: (group.doubt, -group.priority, group.created_at))
     else:
-        groups.sort(key=lambda group: (-group.priority, group.margin, group.created_at))
+        groups.sort(key=lambda group: (-group.priority, group.doubt, group.created_at))
     end = None if limit is None else offset + limit
     return GroupPage(groups[offset:end], len(groups))
 
@@ -125,7 +136,7 @@ def _expiries(group: ReviewGroup) -> Iterable[datetime]:
 
 
 def undecided_groups(session: Session, key: str | None = None) -> list[ReviewGroup]:
-    """Every group with an undecided view (or only ``key``'s), with its object and cells.
+    """Every group with an undecided view (or only ``key``'s), with its object, cells, margins.
 
     One query: the view's object is its sample's, its cell the live recommendation's or, for
     feedback, the cell of the recommendation the feedback answered.
@@ -133,7 +144,7 @@ def undecided_groups(session: Session, key: str | None = None) -> list[ReviewGro
     live = aliased(RecommendationRecord)
     answered = aliased(RecommendationRecord)
     query = (
-        select(ReviewItem, Sample.object_id, func.coalesce(live.cell_id, answered.cell_id))
+        select(ReviewItem, Sample, live, func.coalesce(live.cell_id, answered.cell_id))
         .outerjoin(Sample, Sample.id == ReviewItem.sample_id)
         .outerjoin(live, live.id == ReviewItem.recommendation_id)
         .outerjoin(Feedback, Feedback.sample_id == ReviewItem.sample_id)
@@ -148,12 +159,15 @@ def undecided_groups(session: Session, key: str | None = None) -> list[ReviewGro
     items: dict[str, dict[str, ReviewItem]] = {}
     objects: dict[str, str | None] = {}
     cells: dict[str, set[str]] = {}
-    for item, object_id, cell_id in session.execute(query):
-        items.setdefault(item.group_key, {})[item.id] = item
-        objects[item.group_key] = objects.get(item.group_key) or object_id
-        cells.setdefault(item.group_key, set()).update([cell_id] if cell_id else [])
+    margins: dict[str, dict[str, ParameterMargin | None]] = {}
+    for item, sample, recommendation, cell_id in session.execute(query):
+        group = item.group_key
+        items.setdefault(group, {})[item.id] = item
+        objects[group] = objects.get(group) or (sample.object_id if sample else None)
+        cells.setdefault(group, set()).update([cell_id] if cell_id else [])
+        margins.setdefault(group, {})[item.id] = item_margin(sample, recommendation)
     return [
-        ReviewGroup(key, tuple(views.values()), objects[key], frozenset(cells[key]))
+        ReviewGroup(key, tuple(views.values()), objects[key], frozenset(cells[key]), margins[key])
         for key, views in items.items()
     ]
 

@@ -12,6 +12,7 @@ import pytest
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
+from flywheel.checks.margins import ParameterMargin
 from flywheel.errors import ConflictError, InvalidInputError
 from flywheel.intake import intake_recommendation
 from flywheel.review import groups, queue
@@ -40,13 +41,18 @@ def queued_key(
     uncertainty: float = 0.1,
     object_id: str | None = None,
     source: str = "check",
+    margin: dict[str, Any] | None = None,
 ) -> list[str]:
-    """``views`` samples of ``key`` (one photo each), each queued; their item ids."""
+    """``views`` samples of ``key`` (one photo each), each queued; their item ids.
+
+    ``margin`` is the smallest parameter margin the checks' model gave every view."""
     photos = DirectoryPhotoStore(tmp_path / "photos")
     ids = []
     with transaction(sessions) as session:
         for seed in range(first_seed, first_seed + views):
             sample = add_sample(session, photos, seed, key=key, object_id=object_id)
+            if margin is not None:
+                sample.checks = [{"name": "label_error", "passed": True, "margin": margin}]
             item = queue.enqueue(
                 session,
                 source=source,
@@ -224,7 +230,14 @@ def test_filters_select_groups_by_any_view_and_sorts_order_them(
     sessions: sessionmaker[Session], tmp_path: Path, profile: SensorProfile
 ) -> None:
     knowledge = [{"name": "knowledge", "passed": False, "reason": "test"}]
-    board = queued_key(sessions, tmp_path, "k0001-board", 2, object_id="gpu_board")
+    board = queued_key(
+        sessions,
+        tmp_path,
+        "k0001-board",
+        2,
+        object_id="gpu_board",
+        margin={"parameter": "exposure_time", "margin": 0.3},
+    )
     bracket = queued_key(
         sessions,
         tmp_path,
@@ -233,11 +246,13 @@ def test_filters_select_groups_by_any_view_and_sorts_order_them(
         first_seed=2,
         object_id="bracket",
         reasons=knowledge,
-        uncertainty=0.9,
+        margin={"parameter": "light_intensity", "margin": 0.02},
     )
     with transaction(sessions) as session:
         record = add_recommendation(session, DirectoryPhotoStore(tmp_path / "photos"), seed=7)
         record.cell_id, record.review_recommended, record.review_uncertainty = "cell-7", True, 0.5
+        exposure = {"value": 60, "scores": {"60": 0.5, "120": 0.45}, "margin": 0.05}
+        record.parameters = {**record.parameters, "exposure_time": exposure}
         live = intake_recommendation(session, record)
         assert live is not None and live.group_key == live.id
         feedback = add_sample(
@@ -253,7 +268,13 @@ def test_filters_select_groups_by_any_view_and_sorts_order_them(
         return [group.key for group in page.groups]
 
     assert keys() == ["k0003-clip", "k0002-bracket", "k0001-board", live.id]
-    assert keys(sort="margin") == ["k0002-bracket", live.id, "k0003-clip", "k0001-board"]
+    # Least sure first, by each key's closest call; a key without model scores last.
+    assert keys(sort="margin") == ["k0002-bracket", live.id, "k0001-board", "k0003-clip"]
+    with sessions() as session:
+        closest = {g.key: g.closest for g in groups.list_groups(session).groups}
+    assert closest["k0002-bracket"] == ParameterMargin("light_intensity", 0.02)
+    assert closest[live.id] == ParameterMargin("exposure_time", 0.05)
+    assert closest["k0003-clip"] is None
     assert keys(groups.QueueFilter(source="live")) == [live.id]
     assert keys(groups.QueueFilter(cell_id="cell-7")) == [live.id]
     assert keys(groups.QueueFilter(criterion="knowledge")) == ["k0002-bracket"]
