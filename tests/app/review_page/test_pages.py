@@ -237,6 +237,13 @@ def test_a_live_item_shows_scores_and_the_suggestion_and_serves_its_photo(
             assert f"{score:.3f}" in page
         assert f"{choice['margin']:.3f}" in page
         assert profile.spec(name).label in page
+    leads = {
+        name: sorted(choice["scores"].values(), reverse=True)[:2]
+        for name, choice in answer["parameters"].items()
+    }
+    closest = min(leads, key=lambda name: leads[name][0] - leads[name][1])
+    margin = leads[closest][0] - leads[closest][1]
+    assert f"least sure of {closest} (margin {margin:.3f})" in page
     assert "mirror-like pads saturate at long exposures" in page
     assert '<option value="60" selected>' in page
     assert '<option value="low" selected>' in page
