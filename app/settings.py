@@ -166,9 +166,9 @@ class Settings(BaseSettings):
 
     retrain_takeover_seconds: float = Field(60.0, gt=0, le=3600)
     """How long after a retrain's last heartbeat the next worker takes its lease over, marks
-    its job ``abandoned`` and runs a retry of it. At least twice the heartbeat; 60 s is six missed beats, so a
-    slow commit or a database restart does not take over a live retrain, while a killed one
-    blocks retraining for a minute."""
+    its job ``abandoned`` and runs a retry of it. At least twice the heartbeat; 60 s is six
+    missed beats, so a slow commit or a database restart does not take over a live retrain,
+    while a killed one blocks retraining for a minute."""
 
     database_outage_summary_seconds: float = Field(60.0, gt=0)
     """While the database is unreachable, how often each worker logs a count of what failed;
