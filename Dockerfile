@@ -53,6 +53,8 @@ ENV HF_HUB_OFFLINE=1 \
     SCANHD_CLIP_MODEL=${CLIP_MODEL} \
     SCANHD_CLIP_CHECKPOINT=${CLIP_CHECKPOINT:+/opt/scanhd/clip/}${CLIP_CHECKPOINT}
 RUN scanhd bake --out /opt/scanhd/first-start --quiet
+# Written as root with private temporary files' modes; the service's user reads them.
+RUN chmod -R a+rX /opt/scanhd/first-start
 
 FROM ${PYTHON_IMAGE} AS runtime
 ARG ENCODER=lite
@@ -76,10 +78,11 @@ ENV PATH=/opt/venv/bin:$PATH \
 USER scanhd
 VOLUME ["/data"]
 EXPOSE 8000
-# `scanhd healthcheck` probes /readyz on SCANHD_HOST:SCANHD_PORT as the container sets them.
+# /readyz on SCANHD_HOST:SCANHD_PORT as the container sets them (`scanhd healthcheck`'s probe,
+# without the command line's imports, which can outlast the timeout on a busy machine).
 # The long start period covers a first start that trains (SCANHD_TRAIN_ON_START=1); a success
 # ends it, so a baked start reports healthy at the first probe after it is ready.
 HEALTHCHECK --interval=10s --timeout=5s --start-period=20m --retries=3 \
-    CMD ["scanhd", "healthcheck"]
+    CMD ["python", "-m", "app.healthcheck"]
 ENTRYPOINT ["scanhd"]
 CMD ["serve"]

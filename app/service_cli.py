@@ -6,8 +6,6 @@ import argparse
 import os
 import shutil
 import sys
-import urllib.error
-import urllib.request
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -16,6 +14,7 @@ from typing import Any
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.bootstrap import bake, prepare
+from app.healthcheck import probe
 from app.settings import Settings, get_settings
 from flywheel.store import keys
 from flywheel.store.database import (
@@ -27,8 +26,6 @@ from flywheel.store.database import (
 )
 from flywheel.store.models import ApiKey
 from scanhd.errors import ScanHDError
-
-HEALTHCHECK_TIMEOUT_S = 4.0  # under the image's HEALTHCHECK --timeout
 
 
 class CommandError(ScanHDError):
@@ -146,18 +143,9 @@ def _bake(arguments: argparse.Namespace) -> None:
 
 def _healthcheck(arguments: argparse.Namespace) -> None:
     settings = command_settings()
-    # A wildcard bind answers on loopback; a named address answers only there.
-    host = {"0.0.0.0": "127.0.0.1", "::": "::1", "": "127.0.0.1"}.get(settings.host, settings.host)
-    url = f"http://{f'[{host}]' if ':' in host else host}:{settings.port}/readyz"
-    try:
-        with urllib.request.urlopen(url, timeout=HEALTHCHECK_TIMEOUT_S) as response:
-            status = response.status
-    except urllib.error.HTTPError as error:
-        status = error.code
-    except (OSError, ValueError) as error:
-        raise CommandError(f"{url}: {error}") from error
-    if status != 200:
-        raise CommandError(f"{url}: answered {status}")
+    problem = probe(settings.host, settings.port)
+    if problem is not None:
+        raise CommandError(problem)
 
 
 def _db_upgrade(arguments: argparse.Namespace) -> None:

@@ -178,3 +178,20 @@ def test_healthcheck_probes_the_configured_port_on_loopback_for_a_wildcard_host(
     readiness.status = 503
     assert main(["healthcheck"]) == 1
     assert f"http://127.0.0.1:{port}/readyz: answered 503" in capsys.readouterr().err
+
+
+def test_the_image_healthcheck_reads_host_and_port_from_the_environment(
+    readiness: type[_Readiness],
+) -> None:
+    port = readiness.port  # type: ignore[attr-defined]
+    env = {**os.environ, "SCANHD_HOST": "0.0.0.0", "SCANHD_PORT": str(port)}
+
+    def healthcheck() -> subprocess.CompletedProcess[str]:
+        command = [sys.executable, "-m", "app.healthcheck"]
+        return subprocess.run(command, cwd=REPOSITORY, env=env, capture_output=True, text=True)
+
+    assert healthcheck().returncode == 0
+    readiness.status = 503
+    refused = healthcheck()
+    assert refused.returncode == 1
+    assert refused.stderr.strip() == f"http://127.0.0.1:{port}/readyz: answered 503"
