@@ -15,8 +15,9 @@ import signal
 import sys
 import tempfile
 from collections.abc import Sequence
-from dataclasses import asdict, replace
+from dataclasses import asdict, fields, replace
 from pathlib import Path
+from typing import Literal, get_args, get_origin, get_type_hints
 
 from PIL import Image
 
@@ -28,17 +29,13 @@ from app.service_cli import add_service_commands
 from flywheel.models import train_model
 from flywheel.synth.world import default_world, generate_world
 from scanhd import artifact
-from scanhd.baselines import Features
 from scanhd.dataset import parse_record, read_dataset
 from scanhd.encoders import build_encoder
 from scanhd.encoders.base import Encoder
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.errors import DatasetError, ScanHDError
-from scanhd.evaluation import EvaluationConfig, build_report, evaluate, write_report
-from scanhd.hd.encoding import BINDINGS
 from scanhd.images import read_image
 from scanhd.profile import DEFAULT_PROFILE, load_profile
-from scanhd.recommender import ENCODINGS
 from scanhd.training import TrainingConfig, annotate_dataset, embed_dataset
 from scanhd.validation import check_instruction
 
@@ -46,9 +43,9 @@ DEFAULT_DATA_DIR = "var"
 EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE
 """What a shell reports for a program ended by SIGPIPE, the status of ``yes | head -1``'s
 ``yes``; Python ignores SIGPIPE and raises BrokenPipeError instead."""
-QUICK_EVALUATION = EvaluationConfig(
-    training=TrainingConfig(dim=2048, epochs=5), fractions=(0.5, 1.0)
-)
+QUICK_TRAINING = TrainingConfig(dim=2048, epochs=5)
+QUICK_FRACTIONS = (0.5, 1.0)
+"""``evaluate --quick``: a small D and a short learning curve."""
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -94,34 +91,7 @@ def _parser() -> argparse.ArgumentParser:
     training.add_argument("--out", required=True, type=Path, help="model file to write")
     _add_encoder_options(training)
     training.add_argument("--profile", default=DEFAULT_PROFILE, help="profile name or JSON file")
-    defaults = TrainingConfig()
-    training.add_argument("--dim", type=int, default=defaults.dim, help="hypervector dimension")
-    training.add_argument("--binding", choices=BINDINGS, default=defaults.binding)
-    training.add_argument(
-        "--unknown-penalty",
-        type=float,
-        default=defaults.unknown_penalty,
-        help="score an unseen configuration pays in the joint decoding (0: each parameter alone)",
-    )
-    training.add_argument(
-        "--encoding",
-        choices=ENCODINGS,
-        default=defaults.encoding,
-        help="read the intent slots, object and surface and encode those (slots), or project "
-        "the embeddings themselves (projection)",
-    )
-    training.add_argument(
-        "--readouts",
-        choices=("by_driver", "whole"),
-        default=defaults.readouts,
-        help="read each memory from the segments its profile's driven_by names, or from all",
-    )
-    training.add_argument("--epochs", type=int, default=defaults.epochs)
-    training.add_argument("--learning-rate", type=float, default=defaults.learning_rate)
-    training.add_argument(
-        "--margin", type=float, default=defaults.margin, help="refinement margin (0: paper rule)"
-    )
-    training.add_argument("--seed", type=int, default=defaults.seed)
+    _add_training_options(training)
     training.add_argument("--quiet", action="store_true", help="no progress bars")
     training.set_defaults(handler=_train)
 
@@ -162,6 +132,21 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_training_options(parser: argparse.ArgumentParser) -> None:
+    """One option per field of the training configuration, named, typed and explained by it."""
+    types = get_type_hints(TrainingConfig)
+    for item in fields(TrainingConfig):
+        kind = types[item.name]
+        choices = get_args(kind) if get_origin(kind) is Literal else None
+        parser.add_argument(
+            f"--{item.name.replace('_', '-')}",
+            type=str if choices else kind,
+            choices=choices,
+            default=item.default,
+            help=f"{item.metadata['help']} (default: %(default)s)",
+        )
+
+
 def _add_encoder_options(parser: argparse.ArgumentParser, *, with_name: bool = True) -> None:
     if with_name:
         parser.add_argument("--encoder", choices=("lite", "clip"), default="lite")
@@ -195,15 +180,7 @@ def _train(arguments: argparse.Namespace) -> None:
         clip_checkpoint=arguments.clip_checkpoint,
     )
     config = TrainingConfig(
-        dim=arguments.dim,
-        binding=arguments.binding,
-        unknown_penalty=arguments.unknown_penalty,
-        readouts=arguments.readouts,
-        encoding=arguments.encoding,
-        learning_rate=arguments.learning_rate,
-        margin=arguments.margin,
-        epochs=arguments.epochs,
-        seed=arguments.seed,
+        **{item.name: getattr(arguments, item.name) for item in fields(TrainingConfig)}
     )
     cache = EmbeddingCache(arguments.data_dir / "embeddings", encoder)
     model = train_model(dataset, profile, encoder, cache, config, progress=not arguments.quiet)
@@ -215,6 +192,11 @@ def _train(arguments: argparse.Namespace) -> None:
 
 
 def _evaluate(arguments: argparse.Namespace) -> None:
+    # Imported here only: the baselines load torch and the report matplotlib, which no other
+    # command needs (they start seconds sooner).
+    from scanhd.baselines import Features
+    from scanhd.evaluation import EvaluationConfig, build_report, evaluate, write_report
+
     if arguments.seeds < 1:
         raise DatasetError("--seeds", "must be at least 1")
     if arguments.jobs < 1:
@@ -233,7 +215,11 @@ def _evaluate(arguments: argparse.Namespace) -> None:
     images, texts = embed_dataset(dataset, cache, progress=not arguments.quiet)
     annotations = annotate_dataset(dataset, encoder, cache)
     features = Features(images, texts, tuple(dataset.column("instruction")), annotations)
-    config = QUICK_EVALUATION if arguments.quick else EvaluationConfig()
+    config = (
+        EvaluationConfig(training=QUICK_TRAINING, fractions=QUICK_FRACTIONS)
+        if arguments.quick
+        else EvaluationConfig()
+    )
     config = replace(config, seeds=arguments.seeds)
     raw = evaluate(
         dataset, features, profile, config, progress=not arguments.quiet, jobs=arguments.jobs

@@ -22,6 +22,7 @@ from flywheel.synth.world import default_world
 from scanhd.dataset import Dataset, read_dataset
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.encoders.lite import LiteEncoder
+from scanhd.hyperparameters import Hyperparameters
 from scanhd.images import read_image
 from scanhd.intent.annotations import Annotations
 from scanhd.profile import load_profile
@@ -56,7 +57,7 @@ def bench_inference(image_dim: int, text_dim: int, dim: int) -> float:
     images = rng.normal(size=(2048, image_dim)).astype(np.float32)
     texts = rng.normal(size=(2048, text_dim)).astype(np.float32)
     targets = rng.integers(0, 3, size=(2048, 5))
-    recommender = ScanHDRecommender(profile, dim=dim, epochs=0)
+    recommender = ScanHDRecommender(profile, Hyperparameters(dim=dim, epochs=0))
     recommender.partial_fit(images, texts, targets, random_annotations(rng, 2048, text_dim))
     for _ in range(50):
         recommender.decide(recommender.scores(images[:1], texts[:1]))

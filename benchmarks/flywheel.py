@@ -68,10 +68,10 @@ def _bench_updates(data_dir: Path) -> None:
         model.partial_fit(images[[index]], texts[[index]], dataset.targets[[index]])
         single.append(time.perf_counter() - started)
     started = time.perf_counter()
-    weights = model.partial_fit(images[new], texts[new], dataset.targets[new])
+    model.partial_fit(images[new], texts[new], dataset.targets[new])
     batch_s = time.perf_counter() - started
     started = time.perf_counter()
-    model.unlearn(images[new], texts[new], dataset.targets[new], weights)
+    model.unlearn(images[new], texts[new], dataset.targets[new], model.update_weights_)
     unlearn_s = time.perf_counter() - started
     section("flywheel: incremental update beside a full retrain (D = 10,000)")
     row("full retrain on 5,157 samples", full_s, "s")

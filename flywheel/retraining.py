@@ -268,10 +268,10 @@ class Retrainer:
             candidate.unlearn(gone.images[order], gone.texts[order], gone.targets[order], weights)
             recorded += [(sid, "unlearned", None) for sid in removable]
         if len(new):
-            weights = candidate.partial_fit(new.images, new.texts, new.targets)
+            candidate.partial_fit(new.images, new.texts, new.targets)
             recorded += [
                 (sid, "learned", [float(w) for w in row])
-                for sid, row in zip(new.ids, weights, strict=True)
+                for sid, row in zip(new.ids, candidate.update_weights_, strict=True)
             ]
         return candidate, changes, recorded
 
@@ -282,8 +282,8 @@ class Retrainer:
         if not len(data):
             return None, {"learned": 0, "unlearned": 0, "needs_full_retrain": 0}, []
         # The parent's hyperparameters, as an artifact rebuilds a recommender from them.
-        candidate = ScanHDRecommender(self._profile, **parent.hyperparameters())
-        if candidate.encoding == "slots" and not data.annotations.readable:
+        candidate = ScanHDRecommender(self._profile, parent.hyperparameters)
+        if candidate.hyperparameters.encoding == "slots" and not data.annotations.readable:
             # Samples without slots, objects or surfaces teach no reader: the memories are
             # retrained on what the parent's readers read.
             hypervectors = parent.encoder_.transform(data.images, data.texts)

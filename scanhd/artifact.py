@@ -14,7 +14,7 @@ import json
 import os
 import tempfile
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from scanhd.errors import ArtifactError, EncoderMismatchError
+from scanhd.hyperparameters import Hyperparameters
 from scanhd.profile import SensorProfile, load_profile
 from scanhd.recommender import ScanHDRecommender
 
@@ -70,8 +71,12 @@ def build_manifest(
         "parent": parent,
         "profile": recommender.profile.fingerprint(),
         "encoder": {"name": encoder_name, "fingerprint": encoder_fingerprint},
-        "dimensions": {"image": image_dim, "text": text_dim, "hypervector": recommender.dim},
-        "hyperparameters": recommender.hyperparameters(),
+        "dimensions": {
+            "image": image_dim,
+            "text": text_dim,
+            "hypervector": recommender.hyperparameters.dim,
+        },
+        "hyperparameters": recommender.hyperparameters.to_json(),
         "training": {"data_hash": data_hash, "samples": samples},
         "metrics": metrics,
         "arrays": checksums,
@@ -148,23 +153,30 @@ def load(
             f"{name}: model {manifest['version']} was trained for profile "
             f"{manifest['profile']['name']} with other levels than profile {profile.name}"
         )
-    # A model saved before the photo offsets existed projected through zero, one saved before
-    # the joint decoding decoded each parameter on its own, and one saved before the readouts
-    # read every memory from the whole hypervector; one saved before the slots encoding
-    # projected the embeddings.
-    hyper = {
-        "encoding": "projection",
-        "image_offset": 0.0,
-        "unknown_penalty": 0.0,
-        "readouts": "whole",
-        **manifest["hyperparameters"],
-    }
-    recommender = ScanHDRecommender(profile, **hyper)
+    recommender = ScanHDRecommender(profile, _saved_hyperparameters(name, manifest))
     try:
         recommender.load_state(arrays)
     except (KeyError, ValueError) as exc:
         raise ArtifactError(f"{name}: arrays do not fit the manifest ({exc})") from exc
     return ModelArtifact(recommender, manifest)
+
+
+def _saved_hyperparameters(name: str, manifest: dict[str, Any]) -> Hyperparameters:
+    """The hyperparameters a manifest records, as the model was trained with them.
+
+    A model saved before the photo offsets existed projected through zero, one saved before
+    the joint decoding decoded each parameter on its own, and one saved before the readouts
+    read every memory from the whole hypervector; one saved before the slots encoding
+    projected the embeddings. A learning rate recorded by an older model is left out: it only
+    scaled every class hypervector (see :data:`~scanhd.hd.memory.STEP`).
+    """
+    before = {"encoding": "projection", "image_offset": 0.0, "unknown_penalty": 0.0}
+    recorded = {**before, "readouts": "whole", **manifest["hyperparameters"]}
+    recorded.pop("learning_rate", None)
+    unknown = sorted(set(recorded) - {item.name for item in fields(Hyperparameters)})
+    if unknown:
+        raise ArtifactError(f"{name}: hyperparameters this build does not know: {unknown}")
+    return Hyperparameters(**recorded)
 
 
 def ensure_encoder(manifest: dict[str, Any], encoder_fingerprint: str, name: str) -> None:

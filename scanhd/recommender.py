@@ -12,45 +12,30 @@ by which each chosen level leads.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from scanhd.errors import NotFittedError
-from scanhd.hd.configurations import DEFAULT_UNKNOWN_PENALTY, ConfigurationSet
-from scanhd.hd.encoding import (
-    DEFAULT_BINDING,
-    DEFAULT_IMAGE_OFFSET,
-    DEFAULT_UNIMODAL_SHARE,
-    Binding,
-    BindingEncoder,
-)
-from scanhd.hd.memory import DEFAULT_MARGIN, AssociativeMemory
+from scanhd.hd.configurations import ConfigurationSet
+from scanhd.hd.encoding import BindingEncoder
+from scanhd.hd.memory import AssociativeMemory
 from scanhd.hd.ops import FloatArray
 from scanhd.hd.readout import READOUTS, Readout, ReadoutMemory
+from scanhd.hyperparameters import ENCODINGS, Hyperparameters
 from scanhd.intent.annotations import Annotations
 from scanhd.intent.encoder import IntentEncoder
 from scanhd.profile import Driver, Level, SensorProfile
 
 IntArray = NDArray[np.int64]
 
-Encoding = Literal["slots", "projection"]
-ENCODINGS: tuple[Encoding, ...] = ("slots", "projection")
-DEFAULT_ENCODING: Encoding = "slots"
-"""On validation keys carved from the training side of the default world's row split (seeds
-0-2, the evaluation report's choices table) the slots encoding gave 85.6 average and 61.5
-all-five Exact where the projection encoding gave 71.6 and 36.9."""
-Readouts = Literal["by_driver", "whole"]
 READOUT_OF_DRIVER: dict[Driver, Readout] = {
     "instruction": "instruction",
     "observation": "observation",
     "both": "whole",
 }
 """The readout of a parameter by what its profile says drives it."""
-DEFAULT_READOUTS: Readouts = "by_driver"
-"""On validation keys reading by driver lifted average Exact by 1.3 to 3.1 points and all-five
-Exact by 0.6 to 5 over whole-hypervector memories (the README's evaluation section)."""
 
 DEFAULT_REVIEW_PRECISION = 0.98
 """Calibration target: predictions whose margin clears the threshold are right this often
@@ -96,21 +81,13 @@ class ScanHDRecommender:
 
     Args:
         profile: the sensor profile whose parameters are predicted.
-        dim: hypervector dimensionality ``D``.
-        binding: how photo and instruction are combined (see :mod:`scanhd.hd.encoding`).
-        unimodal_share: share of the dimensions that carry photo and instruction unbound.
-        image_offset: scale of the random offsets in the photo's sign projection.
-        learning_rate, epochs, batch_size, margin: training hyperparameters of every memory
-            (see :class:`~scanhd.hd.memory.AssociativeMemory`).
-        seed: seed of the projections and of the refinement order.
-        modalities: ``both``, or ``image`` / ``text`` alone for the modality ablation.
-        unknown_penalty: what a configuration never seen in training pays in the joint
-            decoding (see :class:`~scanhd.hd.configurations.ConfigurationSet`); 0 decodes each
-            parameter on its own.
-        readouts: ``by_driver`` reads each parameter's memory from the segments its profile's
-            ``driven_by`` names (:data:`READOUT_OF_DRIVER`); ``whole`` reads every memory from
-            the whole hypervector. The slots encoding always reads the whole hypervector.
-        encoding: ``slots`` reads the intent slots, the object and the surface from the
+        hyperparameters: dimension, encoding, training and decoding of the model (see
+            :class:`~scanhd.hyperparameters.Hyperparameters`). With ``unknown_penalty`` 0 each
+            parameter is decoded on its own, else jointly
+            (:class:`~scanhd.hd.configurations.ConfigurationSet`). ``readouts="by_driver"``
+            reads each parameter's memory from the segments its profile's ``driven_by`` names
+            (:data:`READOUT_OF_DRIVER`); the slots encoding always reads the whole hypervector.
+            The ``slots`` encoding reads the intent slots, the object and the surface from the
             embeddings and encodes them as role-filler hypervectors
             (:class:`~scanhd.intent.encoder.IntentEncoder`; training needs annotations);
             ``projection`` projects the embeddings themselves
@@ -119,56 +96,15 @@ class ScanHDRecommender:
     """
 
     encoder_: BindingEncoder | IntentEncoder
+    update_weights_: FloatArray
+    """The update weights ``(n, W)`` of the samples the last :meth:`partial_fit` learned, one
+    column per view of every memory in profile order (``W = P`` when every parameter reads the
+    whole hypervector; see :meth:`~scanhd.hd.readout.ReadoutMemory.partial_fit`); what
+    :meth:`unlearn` takes to subtract them again."""
 
-    def __init__(
-        self,
-        profile: SensorProfile,
-        dim: int = 10_000,
-        binding: Binding = DEFAULT_BINDING,
-        unimodal_share: float = DEFAULT_UNIMODAL_SHARE,
-        image_offset: float = DEFAULT_IMAGE_OFFSET,
-        learning_rate: float = 0.05,
-        epochs: int = 20,
-        batch_size: int = 16,
-        margin: float = DEFAULT_MARGIN,
-        seed: int = 0,
-        modalities: Literal["both", "image", "text"] = "both",
-        unknown_penalty: float = DEFAULT_UNKNOWN_PENALTY,
-        readouts: Readouts = DEFAULT_READOUTS,
-        encoding: Encoding = DEFAULT_ENCODING,
-    ) -> None:
+    def __init__(self, profile: SensorProfile, hyperparameters: Hyperparameters) -> None:
         self.profile = profile
-        self.dim = dim
-        self.binding = binding
-        self.unimodal_share = unimodal_share
-        self.image_offset = image_offset
-        self.learning_rate = learning_rate
-        self.epochs = epochs
-        self.batch_size = batch_size
-        self.margin = margin
-        self.seed = seed
-        self.modalities = modalities
-        self.unknown_penalty = unknown_penalty
-        self.readouts = readouts
-        self.encoding = encoding
-
-    def hyperparameters(self) -> dict[str, Any]:
-        """Everything :meth:`__init__` took but the profile, JSON-ready."""
-        return {
-            "dim": self.dim,
-            "binding": self.binding,
-            "unimodal_share": self.unimodal_share,
-            "image_offset": self.image_offset,
-            "learning_rate": self.learning_rate,
-            "epochs": self.epochs,
-            "batch_size": self.batch_size,
-            "margin": self.margin,
-            "seed": self.seed,
-            "modalities": self.modalities,
-            "unknown_penalty": self.unknown_penalty,
-            "readouts": self.readouts,
-            "encoding": self.encoding,
-        }
+        self.hyperparameters = hyperparameters
 
     def fit(
         self,
@@ -196,9 +132,11 @@ class ScanHDRecommender:
         annotations) keeps the parent's, and the evaluation's capacity check feeds the memories
         the true slots and surface (:meth:`~scanhd.intent.encoder.IntentEncoder.encode_posteriors`).
         """
-        expected = IntentEncoder if self.encoding == "slots" else BindingEncoder
+        expected = IntentEncoder if self.hyperparameters.encoding == "slots" else BindingEncoder
         if not isinstance(encoder, expected):
-            raise ValueError(f"the {self.encoding} encoding needs a {expected.__name__}")
+            raise ValueError(
+                f"the {self.hyperparameters.encoding} encoding needs a {expected.__name__}"
+            )
         self.encoder_ = encoder
         self._reset_memories()
         return self._train(hypervectors, targets)
@@ -207,7 +145,7 @@ class ScanHDRecommender:
         """Single pass, then refinement epochs of every memory."""
         self._learn(hypervectors, targets)
         for k, memory in enumerate(self.memories_):
-            memory.refine(hypervectors, np.asarray(targets)[:, k], self.epochs)
+            memory.refine(hypervectors, np.asarray(targets)[:, k], self.hyperparameters.epochs)
         self._stack()
         return self
 
@@ -217,23 +155,21 @@ class ScanHDRecommender:
         text_embeddings: FloatArray,
         targets: IntArray,
         annotations: Annotations | None = None,
-    ) -> FloatArray:
-        """Single adaptive pass over new samples, keeping what was learned before.
+    ) -> ScanHDRecommender:
+        """Single adaptive pass over new samples, keeping what was learned before; -> self.
 
         On an unfitted model the encoder is fitted on these samples first (with
         ``annotations`` for the slots encoding, whose readings of them are then made out of
-        fold, as in :meth:`fit`); a fitted model's encoder stays as it is.
-        Returns the recorded update weights ``(n, W)``, one column per view of every memory in
-        profile order (``W = P`` when every parameter reads the whole hypervector; see
-        :meth:`~scanhd.hd.readout.ReadoutMemory.partial_fit`).
+        fold, as in :meth:`fit`); a fitted model's encoder stays as it is. The samples'
+        update weights are kept in :attr:`update_weights_`.
         """
         if hasattr(self, "memories_"):
             hypervectors = self.encoder_.transform(image_embeddings, text_embeddings)
         else:
             hypervectors = self._initialise(image_embeddings, text_embeddings, annotations)
-        weights = self._learn(hypervectors, targets)
+        self.update_weights_ = self._learn(hypervectors, targets)
         self._stack()
-        return weights
+        return self
 
     def _initialise(
         self,
@@ -242,12 +178,13 @@ class ScanHDRecommender:
         annotations: Annotations | None,
     ) -> FloatArray:
         """Fit the encoder and reset the memories; -> the training hypervectors ``(n, D)``."""
-        if self.encoding not in ENCODINGS:
-            raise ValueError(f"encoding must be one of {ENCODINGS}, not {self.encoding!r}")
-        if not self.unknown_penalty >= 0:
-            raise ValueError(f"unknown_penalty must be 0 or more, not {self.unknown_penalty!r}")
-        if self.readouts not in ("by_driver", "whole"):
-            raise ValueError(f"readouts must be by_driver or whole, not {self.readouts!r}")
+        hyper = self.hyperparameters
+        if hyper.encoding not in ENCODINGS:
+            raise ValueError(f"encoding must be one of {ENCODINGS}, not {hyper.encoding!r}")
+        if not hyper.unknown_penalty >= 0:
+            raise ValueError(f"unknown_penalty must be 0 or more, not {hyper.unknown_penalty!r}")
+        if hyper.readouts not in ("by_driver", "whole"):
+            raise ValueError(f"readouts must be by_driver or whole, not {hyper.readouts!r}")
         self.encoder_ = self._encoder()
         if isinstance(self.encoder_, IntentEncoder):
             if annotations is None:
@@ -316,7 +253,7 @@ class ScanHDRecommender:
         # The query matrices give cosines for queries of a bipolar hypervector's norm sqrt(D);
         # a slots hypervector has its own norm, by which its products are divided.
         norms = np.linalg.norm(hypervectors, axis=1, keepdims=True)
-        scale = np.float32(np.sqrt(self.dim)) / np.maximum(norms, np.float32(1e-12))
+        scale = np.float32(np.sqrt(self.hyperparameters.dim)) / np.maximum(norms, np.float32(1e-12))
         stacked = (hypervectors @ self._stacked.T) * scale
         return [stacked[:, part] for part in self._parts]
 
@@ -421,7 +358,7 @@ class ScanHDRecommender:
             )
         for spec, memory in zip(self.profile.parameters, self.memories_, strict=True):
             prototypes = arrays[f"memory.{spec.name}"].astype(np.float32)
-            if prototypes.shape != (len(spec.levels), self.dim):
+            if prototypes.shape != (len(spec.levels), self.hyperparameters.dim):
                 raise ValueError(f"memory.{spec.name} has shape {prototypes.shape}")
             memory.load_prototypes(prototypes)
         self.review_thresholds_ = arrays["review_thresholds"].astype(np.float32)
@@ -433,7 +370,7 @@ class ScanHDRecommender:
         }
         if saved:
             self.configurations_.load_state(saved)
-        elif self.unknown_penalty != 0:
+        elif self.hyperparameters.unknown_penalty != 0:
             # A model saved before the joint decoding knows no configurations: it can only
             # decode each parameter on its own, as it was trained to.
             raise ValueError("no configurations saved for the joint decoding")
@@ -441,34 +378,37 @@ class ScanHDRecommender:
         return self
 
     def _encoder(self) -> BindingEncoder | IntentEncoder:
-        if self.encoding == "slots":
-            return IntentEncoder(self.dim, self.seed, self.modalities)
+        hyper = self.hyperparameters
+        if hyper.encoding == "slots":
+            return IntentEncoder(hyper.dim, hyper.seed, hyper.modalities)
         return BindingEncoder(
-            self.dim,
-            self.binding,
-            self.seed,
-            self.modalities,
-            self.unimodal_share,
-            self.image_offset,
+            hyper.dim,
+            hyper.binding,
+            hyper.seed,
+            hyper.modalities,
+            hyper.unimodal_share,
+            hyper.image_offset,
         )
 
     def _configuration_set(self) -> ConfigurationSet:
         """An empty set of known configurations with this model's penalty."""
         empty = np.zeros((0, len(self.profile.parameters)), dtype=np.int64)
-        return ConfigurationSet(len(self.profile.parameters), self.unknown_penalty).fit(empty)
+        return ConfigurationSet(
+            len(self.profile.parameters), self.hyperparameters.unknown_penalty
+        ).fit(empty)
 
     def _memories(self) -> list[ReadoutMemory]:
         """One untrained memory per parameter, on the fitted encoder's segments."""
         segments = self.encoder_.segments()
+        hyper = self.hyperparameters
         return [
             ReadoutMemory(
                 AssociativeMemory(
                     len(spec.levels),
-                    learning_rate=self.learning_rate,
-                    epochs=self.epochs,
-                    batch_size=self.batch_size,
-                    margin=self.margin,
-                    seed=self.seed + k,
+                    epochs=hyper.epochs,
+                    batch_size=hyper.batch_size,
+                    margin=hyper.margin,
+                    seed=hyper.seed + k,
                 ),
                 segments,
                 self._readout(spec.driven_by),
@@ -477,7 +417,8 @@ class ScanHDRecommender:
         ]
 
     def _readout(self, driver: Driver) -> Readout:
-        if self.encoding == "projection" and self.readouts == "by_driver":
+        hyper = self.hyperparameters
+        if hyper.encoding == "projection" and hyper.readouts == "by_driver":
             return READOUT_OF_DRIVER[driver]
         return "whole"
 
@@ -516,11 +457,8 @@ def margin_threshold(margins: FloatArray, correct: NDArray[np.bool_], precision:
 
     Returns 0 when every prediction is right often enough. Without the cap, a parameter whose
     margin does not tell right from wrong needs a threshold above nearly every margin to reach
-    the precision. The default model's exposure time is 82% right on its validation keys, its
-    upper half by margin no more often than its lower; its uncapped threshold flagged 80% of the
-    held-out keys' answers, and all five together 90% (94% on validation, 20% of them wrong).
-    Capped, 33% of the held-out answers are flagged, and the unflagged ones are 99.4% right.
-    When every prediction is wrong, every answer is flagged.
+    the precision (measured in "Settings of the readers and the slot blocks",
+    docs/experiments.md). When every prediction is wrong, every answer is flagged.
     """
     if margins.size == 0:
         return 0.0

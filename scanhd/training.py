@@ -8,8 +8,8 @@ hyperparameters, keeping the calibrated margins.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass
-from typing import Any, Literal
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -17,67 +17,34 @@ from scanhd.dataset import MANIFEST, Dataset
 from scanhd.encoders.base import Encoder, FloatArray
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.errors import DatasetError, ImageError
-from scanhd.hd.configurations import DEFAULT_UNKNOWN_PENALTY
-from scanhd.hd.encoding import (
-    DEFAULT_BINDING,
-    DEFAULT_IMAGE_OFFSET,
-    DEFAULT_UNIMODAL_SHARE,
-    Binding,
-)
-from scanhd.hd.memory import DEFAULT_MARGIN
+from scanhd.hyperparameters import Hyperparameters
 from scanhd.intent.annotations import PHRASE_SLOTS, READ_SLOTS, Annotations
 from scanhd.metrics import parameter_metrics
 from scanhd.profile import SensorProfile
-from scanhd.recommender import (
-    DEFAULT_ENCODING,
-    DEFAULT_READOUTS,
-    DEFAULT_REVIEW_PRECISION,
-    Encoding,
-    Readouts,
-    ScanHDRecommender,
-)
+from scanhd.recommender import DEFAULT_REVIEW_PRECISION, ScanHDRecommender
 from scanhd.splits import key_split
 
 
 @dataclass(frozen=True)
-class TrainingConfig:
-    """Hyperparameters of a training run."""
+class TrainingConfig(Hyperparameters):
+    """A training run: the recommender's hyperparameters, with how its review margins are set.
 
-    dim: int = 10_000
-    binding: Binding = DEFAULT_BINDING
-    unimodal_share: float = DEFAULT_UNIMODAL_SHARE
-    image_offset: float = DEFAULT_IMAGE_OFFSET
-    learning_rate: float = 0.05
-    epochs: int = 20
-    batch_size: int = 16
-    margin: float = DEFAULT_MARGIN
-    seed: int = 0
-    unknown_penalty: float = DEFAULT_UNKNOWN_PENALTY
-    readouts: Readouts = DEFAULT_READOUTS
-    encoding: Encoding = DEFAULT_ENCODING
-    validation_share: float = 0.1
-    review_precision: float = DEFAULT_REVIEW_PRECISION
+    ``seed`` also seeds the split of the validation keys; ``review_precision`` is the target of
+    :meth:`~scanhd.recommender.ScanHDRecommender.calibrate`.
+    """
 
-    def recommender(
-        self, profile: SensorProfile, modalities: Literal["both", "image", "text"] = "both"
-    ) -> ScanHDRecommender:
-        """An untrained recommender with these hyperparameters, seeing ``modalities``."""
-        return ScanHDRecommender(
-            profile,
-            modalities=modalities,
-            dim=self.dim,
-            binding=self.binding,
-            unimodal_share=self.unimodal_share,
-            image_offset=self.image_offset,
-            learning_rate=self.learning_rate,
-            epochs=self.epochs,
-            batch_size=self.batch_size,
-            margin=self.margin,
-            seed=self.seed,
-            unknown_penalty=self.unknown_penalty,
-            readouts=self.readouts,
-            encoding=self.encoding,
-        )
+    validation_share: float = field(
+        default=0.1,
+        metadata={"help": "share of the keys held out to calibrate the review margins"},
+    )
+    review_precision: float = field(
+        default=DEFAULT_REVIEW_PRECISION,
+        metadata={"help": "how often an answer whose margins clear the review margins is right"},
+    )
+
+    def recommender(self, profile: SensorProfile) -> ScanHDRecommender:
+        """An untrained recommender with these hyperparameters."""
+        return ScanHDRecommender(profile, Hyperparameters(**self.to_json()))
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, replace
 from itertools import combinations
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
@@ -18,12 +18,12 @@ from scanhd.errors import NotFittedError
 from scanhd.hd.ops import FloatArray
 from scanhd.intent.annotations import READ_SLOTS
 from scanhd.intent.encoder import IntentEncoder
-from scanhd.intent.readers import OBJECT, SIZE, SURFACE
+from scanhd.intent.readers import OBJECT, SIZE, SURFACE, Modalities
 from scanhd.profile import SensorProfile
 from scanhd.recommender import IntArray, ScanHDRecommender
 from scanhd.training import TrainingConfig
 
-SCANHD_METHODS: dict[str, Literal["both", "image", "text"]] = {
+SCANHD_METHODS: dict[str, Modalities] = {
     "scanhd": "both",
     "scanhd_text_only": "text",
     "scanhd_obs_only": "image",
@@ -41,10 +41,9 @@ class ScanHDMethod:
     name: str
     profile: SensorProfile
     config: TrainingConfig
-    modalities: Literal["both", "image", "text"] = "both"
 
     def fit(self, features: Features, targets: IntArray) -> ScanHDMethod:
-        recommender = self.config.recommender(self.profile, self.modalities)
+        recommender = self.config.recommender(self.profile)
         self.recommender_ = recommender.fit(
             features.images, features.texts, targets, features.annotations
         )
@@ -66,7 +65,8 @@ def build_method(
 ) -> Method:
     """Any method of a report by name, seeded; a baseline with ``hyperparameters`` set."""
     if name in SCANHD_METHODS:
-        return ScanHDMethod(name, profile, replace(config, seed=seed), SCANHD_METHODS[name])
+        modalities = SCANHD_METHODS[name]
+        return ScanHDMethod(name, profile, replace(config, seed=seed, modalities=modalities))
     if name == "scanhd_oracle_features":
         return OracleFeaturesMethod(name, profile, replace(config, seed=seed))
     if name == "ceiling_true_fields":

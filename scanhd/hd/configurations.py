@@ -26,13 +26,9 @@ from scanhd.hd.ops import FloatArray
 IntArray = NDArray[np.int64]
 
 DEFAULT_UNKNOWN_PENALTY = 0.03
-"""Chosen on two criteria. 5-fold validation by key inside the training side of the default
-world's row split (seeds 0-1 and, disjoint, 2-4): penalties 0, 0.01, 0.02, 0.03, 0.05 and
-infinity gave average Exact 70.5, 70.7, 70.7, 70.7, 70.7, 70.5 and 70.2, 70.6, 70.8, 71.0,
-71.4, 71.1, all-five Exact rising with the penalty from 27.5 and 27.3 to 34.8 and 35.0 (32.4
-and 32.7 at 0.03). And the flywheel: on the small world (16 training keys, where most
-configurations are unknown) corrections learned incrementally must not lower the held-out
-Exact; they raise it from 56.3 to 61.9 at 0.03, but lower it from 56.3 to 53.7 at 0.05."""
+"""The largest penalty at which corrections learned incrementally still raise the small world's
+held-out Exact (a larger one lifts all-five Exact on validation keys but lowers it); chosen in
+"The projection encoding, in the order it was made" (docs/experiments.md)."""
 
 
 class ConfigurationSet:

@@ -44,19 +44,14 @@ BINDINGS: tuple[Binding, ...] = ("bundle", "hadamard", "both")
 Segment = Literal["instruction", "photo", "binding"]
 """The parts of a hypervector: the instruction alone, the photo alone, their binding."""
 DEFAULT_BINDING: Binding = "both"
-"""Chosen on validation keys carved from the training side of the default world: ``both``
-matched ``bundle`` on average Exact and beat it on all-five Exact; ``hadamard`` alone trailed
-far behind (the evaluation report's binding table)."""
+"""Half bundle, half Hadamard binding; chosen by the binding table of the evaluation report
+(``scanhd evaluate``, "The evaluation protocol and the current report" in docs/experiments.md)."""
 DEFAULT_IMAGE_OFFSET = 0.5
-"""Chosen by 5-fold validation by key inside the training side of the default world's row
-split, on two disjoint sets of seeds (2 and 3 seeds): offsets of scale 0.5 lifted average Exact
-by 1.2 and 0.9 points and all-five Exact by 1.7 and 3.1 points over no offsets; scale 1 and 1.5
-lost ground (the evaluation report's choices table repeats the comparison)."""
+"""Offsets of standard deviation 0.5; chosen in "The projection encoding, in the order it was
+made" (docs/experiments.md)."""
 DEFAULT_UNIMODAL_SHARE = 0.5
-"""Chosen on validation keys carved from the training side of the default world: a quarter of
-the dimensions for the instruction alone and a quarter for the photo alone lifted average Exact
-by 1.3 to 2 points over binding every dimension, mostly on the sampling frequency and the
-measurement range, which the instruction decides (the evaluation report's choices table)."""
+"""A quarter of the dimensions for the instruction alone and a quarter for the photo alone;
+chosen in "The projection encoding, in the order it was made" (docs/experiments.md)."""
 
 
 class BindingEncoder:

@@ -2,7 +2,7 @@
 
 One memory per scanner parameter. Training has two stages (paper section 4.4):
 
-- adaptive single pass: ``C_y += lr * (1 - cos(h, C_y)) * h`` for every sample, so a sample
+- adaptive single pass: ``C_y += step * (1 - cos(h, C_y)) * h`` for every sample, so a sample
   that the class already represents well adds little and common patterns do not saturate it;
 - error-driven refinement epochs: a sample whose true class does not lead every rival by at
   least ``margin`` reinforces the true class and is subtracted from each rival within the
@@ -11,6 +11,8 @@ One memory per scanner parameter. Training has two stages (paper section 4.4):
   the paper only when both outscore the truth; a small positive margin keeps sharpening
   boundaries that the training data already satisfies, which measurably helps on unseen keys
   (see the evaluation report).
+
+Every update is scaled by :data:`STEP`; the cosines do not depend on that scale.
 
 Inference is the cosine-similarity argmax over the class hypervectors.
 """
@@ -28,10 +30,14 @@ from scanhd.hd.ops import FloatArray, cosine_similarity, row_norms
 IntArray = NDArray[np.int64]
 
 DEFAULT_MARGIN = 0.15
-"""Chosen on validation keys carved from the training side of the default world (six seeds,
-every dimension bound, strongest rival only): margin 0 averaged 64.0% Exact, 0.05 65.7%, 0.1
-68.5%, 0.15 69.2% (and the best all-five Exact), 0.2 67.9%, 0.3 67.0%. Pushing every rival
-within the margin then added 0.3 points of average and 0.7 of all-five Exact."""
+"""How far the true class must lead every rival; chosen in "The projection encoding, in the
+order it was made" and checked again in "The slots encoding: what was measured and chosen"
+(docs/experiments.md)."""
+STEP = 0.05
+"""The scale of every update. Class hypervectors start at zero and every update is this step
+times a function of cosines, so another step would scale every class hypervector and change no
+answer; it stays at the value every saved model was trained with, so that what a saved model
+learns later weighs as much as what it learned before."""
 
 
 class AssociativeMemory:
@@ -39,7 +45,6 @@ class AssociativeMemory:
 
     Args:
         n_classes: number of classes (the parameter's levels).
-        learning_rate: ``lr`` in the update rules.
         epochs: refinement epochs that :meth:`fit` runs after the single pass.
         batch_size: samples whose similarities are computed against the same prototypes before
             their updates are applied; 1 is the strictly sequential rule, larger is faster.
@@ -51,14 +56,12 @@ class AssociativeMemory:
     def __init__(
         self,
         n_classes: int,
-        learning_rate: float = 0.05,
         epochs: int = 20,
         batch_size: int = 16,
         margin: float = DEFAULT_MARGIN,
         seed: int = 0,
     ) -> None:
         self.n_classes = n_classes
-        self.learning_rate = learning_rate
         self.epochs = epochs
         self.batch_size = batch_size
         self.margin = margin
@@ -74,7 +77,7 @@ class AssociativeMemory:
     def partial_fit(self, hypervectors: FloatArray, labels: IntArray) -> FloatArray:
         """Adaptive single pass over new samples, keeping what was learned before.
 
-        Returns each sample's update weight ``lr * (1 - cos)`` ``(n,)``: the sample's recorded
+        Returns each sample's update weight ``step * (1 - cos)`` ``(n,)``: the sample's recorded
         contribution to its class, which unlearning subtracts again.
         """
         labels = self._check_labels(labels, hypervectors)
@@ -86,7 +89,7 @@ class AssociativeMemory:
             block, block_labels = hypervectors[batch], labels[batch]
             similarity = cosine_similarity(block, self.prototypes_)
             own = similarity[np.arange(len(block_labels)), block_labels]
-            weights[batch] = self.learning_rate * (1.0 - own)
+            weights[batch] = STEP * (1.0 - own)
             self._accumulate(block_labels, weights[batch], block)
         return weights
 
@@ -120,10 +123,10 @@ class AssociativeMemory:
                 errors += int(violated.sum())
                 rows = np.flatnonzero(violated)
                 truth = block_labels[rows]
-                reinforce = self.learning_rate * (1.0 - similarity[rows, truth])
+                reinforce = STEP * (1.0 - similarity[rows, truth])
                 self._accumulate(truth, reinforce, block[rows])
                 pushed_rows, rivals = np.nonzero(close)
-                penalise = self.learning_rate * (1.0 - similarity[pushed_rows, rivals])
+                penalise = STEP * (1.0 - similarity[pushed_rows, rivals])
                 self._accumulate(rivals, -penalise, block[pushed_rows])
             if errors == 0:
                 break

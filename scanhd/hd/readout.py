@@ -14,10 +14,9 @@ views' cosine similarities:
   can tell, so one that knows the surface (a named solder joint, a visible black anodising)
   speaks up even where the other cannot, and the binding is left out.
 
-On validation keys of the earlier default world, reading the exposure time and light intensity
-through ``observation`` lifted each by about 3 points of Exact over ``whole``, and the sampling
-frequency through ``instruction`` by about 0.3 (the README's evaluation section); the
-recommender reads each parameter by what its profile says drives it.
+The recommender reads each parameter by what its profile says drives it; the readouts and the
+views' weights were chosen in "The projection encoding, in the order it was made"
+(docs/experiments.md).
 """
 
 from __future__ import annotations
@@ -49,8 +48,8 @@ class ReadoutMemory:
     """Class hypervectors ``prototypes_`` ``(n_classes, D)`` of one parameter, read by views.
 
     Args:
-        memory: an untrained memory whose hyperparameters (classes, learning rate, epochs,
-            batch size, margin, seed) every view takes.
+        memory: an untrained memory whose hyperparameters (classes, epochs, batch size,
+            margin, seed) every view takes.
         segments: where each segment lies in the hypervector, as ``(start, end)`` columns.
         readout: one of :data:`READOUTS`.
 

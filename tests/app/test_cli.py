@@ -1,12 +1,15 @@
 import json
 import shutil
+from dataclasses import asdict, fields
 from pathlib import Path
 
 import pytest
 
 from app.cli import main
 from scanhd import artifact
+from scanhd.hyperparameters import Hyperparameters
 from scanhd.profile import load_profile
+from scanhd.training import TrainingConfig
 
 
 def _manifest(world: Path) -> list[dict[str, object]]:
@@ -189,3 +192,48 @@ def test_recommend_usage_errors_exit_2(small_model: Path) -> None:
     with pytest.raises(SystemExit) as caught:
         main(["recommend", "--model", str(small_model), "--image", "photo.jpg"])
     assert caught.value.code == 2
+
+
+def test_train_has_one_option_per_training_setting_and_none_for_a_learning_rate(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    with pytest.raises(SystemExit) as shown:
+        main(["train", "--help"])
+    assert shown.value.code == 0
+    usage = " ".join(capsys.readouterr().out.split())
+    for item in fields(TrainingConfig):
+        assert f"--{item.name.replace('_', '-')}" in usage
+        assert item.metadata["help"] in usage
+    with pytest.raises(SystemExit) as refused:
+        main(["train", "--out", "model.scanhd", "--learning-rate", "0.1"])
+    assert refused.value.code == 2
+    assert "unrecognized arguments: --learning-rate 0.1" in capsys.readouterr().err
+
+
+def test_the_model_records_the_settings_it_was_trained_with(small_model: Path) -> None:
+    manifest = artifact.load(small_model).manifest
+    assert manifest["hyperparameters"] == Hyperparameters(dim=4096, epochs=10).to_json()
+    assert manifest["metrics"]["config"] == asdict(TrainingConfig(dim=4096, epochs=10))
+
+
+def test_every_training_option_reaches_the_model(
+    small_world: Path, data_dir: Path, tmp_path: Path
+) -> None:
+    model = tmp_path / "model.scanhd"
+    chosen = {
+        "encoding": "projection",
+        "dim": 1024,
+        "epochs": 2,
+        "batch_size": 8,
+        "unimodal_share": 0.25,
+        "image_offset": 0.0,
+        "modalities": "text",
+        "validation_share": 0.2,
+        "review_precision": 0.9,
+    }
+    options = [f"--{name.replace('_', '-')}={value}" for name, value in chosen.items()]
+    paths = ["--data", str(small_world), "--out", str(model), "--data-dir", str(data_dir)]
+    assert main(["train", *paths, "--quiet", *options]) == 0
+    manifest = artifact.load(model).manifest
+    assert manifest["metrics"]["config"] == asdict(TrainingConfig(**chosen))  # type: ignore[arg-type]
+    assert manifest["hyperparameters"] == TrainingConfig(**chosen).to_json()  # type: ignore[arg-type]

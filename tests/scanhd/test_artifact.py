@@ -7,6 +7,7 @@ import pytest
 
 from scanhd import artifact
 from scanhd.errors import ArtifactError, EncoderMismatchError
+from scanhd.hyperparameters import Hyperparameters
 from scanhd.profile import SensorProfile, parse_profile
 from scanhd.recommender import ScanHDRecommender
 
@@ -19,7 +20,7 @@ def saved(
     tmp_path_factory: pytest.TempPathFactory, profile: SensorProfile, train_set: Embeddings
 ) -> tuple[Path, ScanHDRecommender]:
     model = ScanHDRecommender(
-        profile, encoding="projection", dim=1024, binding="both", seed=11, epochs=3
+        profile, Hyperparameters(encoding="projection", dim=1024, binding="both", seed=11, epochs=3)
     ).fit(train_set.images, train_set.texts, train_set.targets)
     path = tmp_path_factory.mktemp("models") / "model.scanhd"
     artifact.save(path, model, manifest_of(model, len(train_set.targets)))
@@ -44,7 +45,7 @@ def test_round_trip_predicts_identically(
 ) -> None:
     path, model = saved
     loaded = artifact.load(path, encoder_fingerprint="enc-a")
-    assert loaded.recommender.hyperparameters() == model.hyperparameters()
+    assert loaded.recommender.hyperparameters == model.hyperparameters
     assert np.array_equal(
         loaded.recommender.predict(test_set.images, test_set.texts),
         model.predict(test_set.images, test_set.texts),
@@ -121,7 +122,10 @@ def test_save_is_atomic(
 
 
 def rewrite(
-    source: Path, target: Path, hyperparameters: dict[str, object], dropped_arrays: str
+    source: Path,
+    target: Path,
+    hyperparameters: dict[str, object],
+    dropped_arrays: str | tuple[str, ...] = (),
 ) -> None:
     """Copy an artifact as an older version saved it.
 
@@ -131,7 +135,7 @@ def rewrite(
     with zipfile.ZipFile(source) as archive, zipfile.ZipFile(target, "w") as copy:
         manifest = json.loads(archive.read("manifest.json"))
         for name, value in hyperparameters.items():
-            manifest["hyperparameters"].pop(name)
+            manifest["hyperparameters"].pop(name, None)
             if value is not None:
                 manifest["hyperparameters"][name] = value
         kept = [name for name in manifest["arrays"] if not name.startswith(dropped_arrays)]
@@ -141,13 +145,38 @@ def rewrite(
             copy.writestr(f"{name}.npy", archive.read(f"{name}.npy"))
 
 
+def test_a_model_saved_with_a_learning_rate_loads_and_answers_the_same(
+    saved: tuple[Path, ScanHDRecommender], tmp_path: Path, test_set: Embeddings
+) -> None:
+    path, model = saved
+    assert "learning_rate" not in artifact.load(path).manifest["hyperparameters"]
+    rewrite(path, tmp_path / "older.scanhd", {"learning_rate": 0.05})
+    loaded = artifact.load(tmp_path / "older.scanhd").recommender
+    assert loaded.hyperparameters == model.hyperparameters
+    assert np.array_equal(
+        loaded.predict(test_set.images, test_set.texts),
+        model.predict(test_set.images, test_set.texts),
+    )
+
+
+def test_a_hyperparameter_this_build_does_not_know_is_refused(
+    saved: tuple[Path, ScanHDRecommender], tmp_path: Path
+) -> None:
+    path, _ = saved
+    rewrite(path, tmp_path / "newer.scanhd", {"warmup": 3})
+    with pytest.raises(
+        ArtifactError, match=r"hyperparameters this build does not know: \['warmup'\]"
+    ):
+        artifact.load(tmp_path / "newer.scanhd")
+
+
 def test_a_model_saved_before_joint_decoding_loads_with_independent_decoding(
     saved: tuple[Path, ScanHDRecommender], tmp_path: Path, test_set: Embeddings
 ) -> None:
     path, model = saved
     rewrite(path, tmp_path / "older.scanhd", {"unknown_penalty": None}, "configurations.")
     loaded = artifact.load(tmp_path / "older.scanhd").recommender
-    assert loaded.unknown_penalty == 0
+    assert loaded.hyperparameters.unknown_penalty == 0
     scores = model.scores(test_set.images, test_set.texts)
     expected = np.stack([block.argmax(axis=1) for block in scores], axis=1)
     assert np.array_equal(loaded.predict(test_set.images, test_set.texts), expected)
@@ -164,12 +193,12 @@ def test_a_model_saved_before_the_readouts_reads_the_whole_hypervector(
     test_set: Embeddings,
 ) -> None:
     whole = ScanHDRecommender(
-        profile, encoding="projection", dim=1024, epochs=3, readouts="whole"
+        profile, Hyperparameters(encoding="projection", dim=1024, epochs=3, readouts="whole")
     ).fit(train_set.images, train_set.texts, train_set.targets)
     artifact.save(tmp_path / "whole.scanhd", whole, manifest_of(whole, len(train_set.targets)))
     rewrite(tmp_path / "whole.scanhd", tmp_path / "older.scanhd", {"readouts": None}, "readouts")
     loaded = artifact.load(tmp_path / "older.scanhd").recommender
-    assert loaded.readouts == "whole"
+    assert loaded.hyperparameters.readouts == "whole"
     np.testing.assert_array_equal(
         loaded.predict(test_set.images, test_set.texts),
         whole.predict(test_set.images, test_set.texts),
@@ -191,7 +220,7 @@ def test_a_model_saved_before_the_slots_encoding_loads_as_the_projection_it_was(
     path, model = saved
     rewrite(path, tmp_path / "older.scanhd", {"encoding": None}, "no array is dropped")
     loaded = artifact.load(tmp_path / "older.scanhd").recommender
-    assert loaded.encoding == "projection"
+    assert loaded.hyperparameters.encoding == "projection"
     np.testing.assert_array_equal(
         loaded.predict(test_set.images, test_set.texts),
         model.predict(test_set.images, test_set.texts),
@@ -207,7 +236,7 @@ def saved_slots(
     tmp_path_factory: pytest.TempPathFactory, profile: SensorProfile, intent_world: IntentWorld
 ) -> tuple[Path, ScanHDRecommender]:
     world = intent_world
-    model = ScanHDRecommender(profile, dim=1024, epochs=3).fit(
+    model = ScanHDRecommender(profile, Hyperparameters(dim=1024, epochs=3)).fit(
         world.images, world.texts, world.targets, world.annotations
     )
     path = tmp_path_factory.mktemp("slots") / "slots.scanhd"
@@ -221,7 +250,7 @@ def test_a_slots_model_round_trips_with_its_readers(
     world = intent_world
     path, model = saved_slots
     loaded = artifact.load(path).recommender
-    assert loaded.encoding == "slots"
+    assert loaded.hyperparameters.encoding == "slots"
     for before, after in zip(
         model.scores(world.images, world.texts),
         loaded.scores(world.images, world.texts),

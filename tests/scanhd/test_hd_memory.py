@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from scanhd.errors import NotFittedError
-from scanhd.hd.memory import AssociativeMemory
+from scanhd.hd.memory import STEP, AssociativeMemory
 from scanhd.hd.ops import random_bipolar
 
 
@@ -30,11 +30,11 @@ def test_adaptive_update_adds_less_for_well_represented_samples() -> None:
     hypervectors, labels, _ = _noisy_classes(50, 2, flip=0.1)
     memory = AssociativeMemory(3, batch_size=1, epochs=0)
     weights = memory.partial_fit(hypervectors, labels)
-    # The first sample of each class meets an empty prototype and gets the full rate;
+    # The first sample of each class meets an empty prototype and gets the full step;
     # later ones resemble their prototype and get less.
     first = {int(label): weights[i] for i, label in reversed(list(enumerate(labels)))}
     for label, weight in first.items():
-        assert weight == pytest.approx(memory.learning_rate)
+        assert weight == pytest.approx(STEP)
         later = weights[labels == label][1:]
         assert (later < weight).all()
 

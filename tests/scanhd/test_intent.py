@@ -4,6 +4,7 @@ from sklearn.linear_model import LogisticRegression
 
 from scanhd.errors import NotFittedError
 from scanhd.hd.slots import SlotEncoder
+from scanhd.hyperparameters import Hyperparameters
 from scanhd.intent.annotations import Annotations
 from scanhd.intent.encoder import IntentEncoder
 from scanhd.intent.readers import FIELDS, IntentReader, _as_linear
@@ -151,7 +152,7 @@ def test_a_region_seen_only_in_global_scans_gets_its_local_range_by_its_size(
     train, test = np.flatnonzero(~held), np.flatnonzero(held)
     local_large = world.targets[np.flatnonzero((regions == "whole") & (coverage == "local"))[0], 1]
 
-    model = ScanHDRecommender(profile, dim=2048, epochs=10).fit(
+    model = ScanHDRecommender(profile, Hyperparameters(dim=2048, epochs=10)).fit(
         world.images[train],
         world.texts[train],
         world.targets[train],
@@ -232,7 +233,7 @@ def test_slots_recommender_learns_interactions_the_projection_misses(
     profile: SensorProfile, world: IntentWorld, sides: tuple[np.ndarray, np.ndarray]
 ) -> None:
     train, test = sides
-    slots = ScanHDRecommender(profile, dim=2048, epochs=10).fit(
+    slots = ScanHDRecommender(profile, Hyperparameters(dim=2048, epochs=10)).fit(
         world.images[train],
         world.texts[train],
         world.targets[train],
@@ -240,16 +241,18 @@ def test_slots_recommender_learns_interactions_the_projection_misses(
     )
     right = (slots.predict(world.images[test], world.texts[test]) == world.targets[test]).mean(0)
     assert right.min() > 0.95, right
-    projection = ScanHDRecommender(profile, dim=2048, epochs=10, encoding="projection").fit(
-        world.images[train], world.texts[train], world.targets[train]
-    )
+    projection = ScanHDRecommender(
+        profile, Hyperparameters(dim=2048, epochs=10, encoding="projection")
+    ).fit(world.images[train], world.texts[train], world.targets[train])
     projected = projection.predict(world.images[test], world.texts[test]) == world.targets[test]
     assert projected.mean() < right.mean()
 
 
 def test_slots_recommender_needs_annotations(profile: SensorProfile, world: IntentWorld) -> None:
     with pytest.raises(ValueError, match="annotations"):
-        ScanHDRecommender(profile, dim=512).fit(world.images, world.texts, world.targets)
+        ScanHDRecommender(profile, Hyperparameters(dim=512)).fit(
+            world.images, world.texts, world.targets
+        )
 
 
 def test_training_readings_are_out_of_fold(world: IntentWorld) -> None:

@@ -7,6 +7,7 @@ import pytest
 from scanhd.errors import NotFittedError
 from scanhd.hd.configurations import DEFAULT_UNKNOWN_PENALTY
 from scanhd.hd.encoding import BINDINGS, DEFAULT_IMAGE_OFFSET
+from scanhd.hyperparameters import Hyperparameters
 from scanhd.profile import SensorProfile
 from scanhd.recommender import ScanHDRecommender, margin_threshold
 
@@ -15,9 +16,9 @@ from .conftest import Embeddings, make_embeddings
 
 @pytest.fixture(scope="module")
 def fitted(profile: SensorProfile, train_set: Embeddings) -> ScanHDRecommender:
-    return ScanHDRecommender(profile, encoding="projection", dim=4096, epochs=10).fit(
-        train_set.images, train_set.texts, train_set.targets
-    )
+    return ScanHDRecommender(
+        profile, Hyperparameters(encoding="projection", dim=4096, epochs=10)
+    ).fit(train_set.images, train_set.texts, train_set.targets)
 
 
 @pytest.mark.parametrize(
@@ -40,13 +41,15 @@ def test_every_binding_learns_all_five_parameters(
     floor = 0.85 if binding == "hadamard" else 0.9
     model = ScanHDRecommender(
         profile,
-        encoding="projection",
-        dim=4096,
-        binding=binding,  # type: ignore[arg-type]
-        unimodal_share=unimodal_share,
-        image_offset=image_offset,
-        epochs=10,
-        readouts="by_driver" if unimodal_share else "whole",
+        Hyperparameters(
+            encoding="projection",
+            dim=4096,
+            binding=binding,  # type: ignore[arg-type]
+            unimodal_share=unimodal_share,
+            image_offset=image_offset,
+            epochs=10,
+            readouts="by_driver" if unimodal_share else "whole",
+        ),
     )
     model.fit(train_set.images, train_set.texts, train_set.targets)
     accuracy = (model.predict(test_set.images, test_set.texts) == test_set.targets).mean(axis=0)
@@ -57,7 +60,7 @@ def test_modality_ablation_loses_what_the_other_modality_carries(
     profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
 ) -> None:
     text_only = ScanHDRecommender(
-        profile, encoding="projection", dim=4096, modalities="text", epochs=10
+        profile, Hyperparameters(encoding="projection", dim=4096, modalities="text", epochs=10)
     )
     text_only.fit(train_set.images, train_set.texts, train_set.targets)
     accuracy = (text_only.predict(test_set.images, test_set.texts) == test_set.targets).mean(0)
@@ -68,7 +71,7 @@ def test_modality_ablation_loses_what_the_other_modality_carries(
 def test_recommendation_json_has_scores_margin_and_value(
     profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
 ) -> None:
-    joint = ScanHDRecommender(profile, encoding="projection", dim=2048, epochs=3)
+    joint = ScanHDRecommender(profile, Hyperparameters(encoding="projection", dim=2048, epochs=3))
     joint.fit(train_set.images, train_set.texts, train_set.targets)
     [recommendation] = joint.recommend(test_set.images[:1], test_set.texts[:1])
     [chosen] = joint.predict(test_set.images[:1], test_set.texts[:1])
@@ -87,7 +90,7 @@ def test_independent_decoding_reports_each_argmax_and_its_lead(
     profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
 ) -> None:
     model = ScanHDRecommender(
-        profile, encoding="projection", dim=2048, epochs=3, unknown_penalty=0.0
+        profile, Hyperparameters(encoding="projection", dim=2048, epochs=3, unknown_penalty=0.0)
     )
     model.fit(train_set.images, train_set.texts, train_set.targets)
     [recommendation] = model.recommend(test_set.images[:1], test_set.texts[:1])
@@ -109,7 +112,8 @@ def test_the_penalty_keeps_answers_to_learned_configurations(
     unknown, scores = [], []
     for penalty in (0.0, DEFAULT_UNKNOWN_PENALTY, float("inf")):
         model = ScanHDRecommender(
-            profile, encoding="projection", dim=2048, epochs=3, unknown_penalty=penalty
+            profile,
+            Hyperparameters(encoding="projection", dim=2048, epochs=3, unknown_penalty=penalty),
         )
         model.fit(train_set.images, train_set.texts, train_set.targets)
         answers = model.predict(noisy.images, noisy.texts)
@@ -124,15 +128,15 @@ def test_the_penalty_keeps_answers_to_learned_configurations(
 def test_unlearning_a_correction_forgets_its_configuration(
     profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
 ) -> None:
-    model = ScanHDRecommender(profile, encoding="projection", dim=2048, epochs=2).fit(
-        train_set.images, train_set.texts, train_set.targets
-    )
+    model = ScanHDRecommender(
+        profile, Hyperparameters(encoding="projection", dim=2048, epochs=2)
+    ).fit(train_set.images, train_set.texts, train_set.targets)
     new = np.array([[2, 2, 2, 2, 0]], dtype=np.int64)
     assert tuple(new[0]) not in {tuple(row) for row in train_set.targets}
     images, texts = test_set.images[:1], test_set.texts[:1]
-    weights = model.partial_fit(images, texts, new)
+    assert model.partial_fit(images, texts, new) is model
     assert tuple(new[0]) in {tuple(row) for row in model.configurations_.configurations_}
-    model.unlearn(images, texts, new, weights)
+    model.unlearn(images, texts, new, model.update_weights_)
     assert tuple(new[0]) not in {tuple(row) for row in model.configurations_.configurations_}
 
 
@@ -162,9 +166,11 @@ def test_readouts_follow_the_profile_and_a_changed_profile_is_refused(
         "whole",
         "observation",
     ]
-    whole = ScanHDRecommender(profile, encoding="projection", dim=1024, epochs=0, readouts="whole")
-    weights = whole.partial_fit(train_set.images, train_set.texts, train_set.targets)
-    assert weights.shape == (len(train_set.targets), 5)
+    whole = ScanHDRecommender(
+        profile, Hyperparameters(encoding="projection", dim=1024, epochs=0, readouts="whole")
+    )
+    whole.partial_fit(train_set.images, train_set.texts, train_set.targets)
+    assert whole.update_weights_.shape == (len(train_set.targets), 5)
     assert {m.readout for m in whole.memories_} == {"whole"}
     # A profile edited to say the photo decides the sampling frequency would read the saved
     # class hypervectors through other segments than they were trained on.
@@ -175,10 +181,10 @@ def test_readouts_follow_the_profile_and_a_changed_profile_is_refused(
             *profile.parameters[1:],
         ),
     )
-    reloaded = ScanHDRecommender(edited, **fitted.hyperparameters())
+    reloaded = ScanHDRecommender(edited, fitted.hyperparameters)
     with pytest.raises(ValueError, match="reads its memories as"):
         reloaded.load_state(fitted.state())
-    same = ScanHDRecommender(profile, **fitted.hyperparameters()).load_state(fitted.state())
+    same = ScanHDRecommender(profile, fitted.hyperparameters).load_state(fitted.state())
     np.testing.assert_array_equal(
         same.predict(train_set.images, train_set.texts),
         fitted.predict(train_set.images, train_set.texts),
@@ -188,9 +194,9 @@ def test_readouts_follow_the_profile_and_a_changed_profile_is_refused(
 def test_calibrated_review_flags_uncertain_answers(profile: SensorProfile) -> None:
     # A noisier world than the fixtures', where the joint decoding still makes mistakes.
     train_set, test_set = make_embeddings(100, seed=1, noise=1.0), make_embeddings(500, 2, 1.0)
-    noisy = ScanHDRecommender(profile, encoding="projection", dim=2048, epochs=2).fit(
-        train_set.images, train_set.texts, train_set.targets
-    )
+    noisy = ScanHDRecommender(
+        profile, Hyperparameters(encoding="projection", dim=2048, epochs=2)
+    ).fit(train_set.images, train_set.texts, train_set.targets)
     thresholds = noisy.calibrate(test_set.images, test_set.texts, test_set.targets, 0.99)
     assert thresholds.shape == (5,)
     flagged = [r.review_recommended for r in noisy.recommend(test_set.images, test_set.texts)]
@@ -240,11 +246,12 @@ def test_margin_threshold_flags_no_larger_share_than_is_wrong() -> None:
 def test_partial_fit_from_scratch_then_more(
     profile: SensorProfile, train_set: Embeddings, test_set: Embeddings
 ) -> None:
-    model = ScanHDRecommender(profile, encoding="projection", dim=4096)
-    weights = model.partial_fit(
+    model = ScanHDRecommender(profile, Hyperparameters(encoding="projection", dim=4096))
+    learned = model.partial_fit(
         train_set.images[:700], train_set.texts[:700], train_set.targets[:700]
     )
-    assert weights.shape == (700, 7)  # a column per memory view
+    assert learned is model
+    assert model.update_weights_.shape == (700, 7)  # a column per memory view
     first = (model.predict(test_set.images, test_set.texts) == test_set.targets).mean()
     model.partial_fit(train_set.images[700:], train_set.texts[700:], train_set.targets[700:])
     second = (model.predict(test_set.images, test_set.texts) == test_set.targets).mean()
@@ -255,8 +262,10 @@ def test_unfitted_and_malformed_targets_are_refused(
     profile: SensorProfile, train_set: Embeddings
 ) -> None:
     with pytest.raises(NotFittedError, match="not trained"):
-        ScanHDRecommender(profile).predict(train_set.images[:1], train_set.texts[:1])
+        ScanHDRecommender(profile, Hyperparameters()).predict(
+            train_set.images[:1], train_set.texts[:1]
+        )
     with pytest.raises(ValueError, match="targets must have shape"):
-        ScanHDRecommender(profile, encoding="projection", dim=256).fit(
+        ScanHDRecommender(profile, Hyperparameters(encoding="projection", dim=256)).fit(
             train_set.images[:10], train_set.texts[:10], train_set.targets[:10, :4]
         )
