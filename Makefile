@@ -6,7 +6,7 @@ SCANHD := $(VENV)/bin/scanhd
 export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
 
-.PHONY: install label-studio test lint serve train evaluate bench chaos smoke-test clean
+.PHONY: install label-studio test test-fast lint serve train evaluate bench chaos smoke-test clean
 
 $(VENV)/.installed: pyproject.toml tests/labelstudio-requirements.txt
 	python3 -m venv $(VENV)
@@ -26,8 +26,13 @@ $(LABEL_STUDIO_VENV)/.installed: tests/label-studio-server-requirements.txt
 
 label-studio: $(LABEL_STUDIO_VENV)/.installed
 
+# The whole suite, slow end-to-end tests included (what CI runs).
 test: install label-studio
 	$(PY) -m pytest
+
+# The suite less the tests marked slow (end-to-end runs, real servers, browsers).
+test-fast: install
+	$(PY) -m pytest -m "not slow"
 
 lint: install
 	$(VENV)/bin/ruff check .

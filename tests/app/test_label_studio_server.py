@@ -39,7 +39,8 @@ from tests.app.service.conftest import world_photos as world_photos
 from tests.label_studio import LabelStudio, label_studio_program, running_label_studio
 
 browser = browser
-pytestmark = pytest.mark.slow
+# Label Studio may take 240 s to start, ScanHD 120 s, an export 120 s more.
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1200)]
 
 QUEUED_SCANS = 3
 

@@ -8,21 +8,27 @@ import time
 from scanhd.encoders.threads import FairLock, background
 
 
+def wait_until_queued(lock: FairLock, waiters: int) -> None:
+    """Return once ``waiters`` threads hold a ticket inside ``__enter__``, so that the order in
+    which they asked is fixed before the holder lets go."""
+    deadline = time.monotonic() + 5
+    while sum(len(queue) for queue in lock._waiting.values()) < waiters:
+        assert time.monotonic() < deadline, "the waiter never asked for the lock"
+        time.sleep(0.001)
+
+
 def test_a_waiting_thread_goes_before_the_holder_asks_again() -> None:
     lock = FairLock()
     order: list[str] = []
-    asked = threading.Event()
 
     def waiter() -> None:
-        asked.set()
         with lock:
             order.append("waiter")
 
     with lock:
         thread = threading.Thread(target=waiter)
         thread.start()
-        asked.wait(5)
-        time.sleep(0.05)  # the waiter is inside __enter__, holding a ticket
+        wait_until_queued(lock, 1)
     # Released; taken again at once, as an encoder's batch loop does.
     with lock:
         order.append("holder")
@@ -57,26 +63,21 @@ def test_every_thread_gets_its_turn_and_none_overlap() -> None:
 def test_background_work_waits_for_every_other_waiter() -> None:
     lock = FairLock()
     order: list[str] = []
-    asked = {name: threading.Event() for name in ("refit", "retrain")}
 
     def refit() -> None:
-        with background():
-            asked["refit"].set()
-            with lock:
-                order.append("refit")
+        with background(), lock:
+            order.append("refit")
 
     def retrain() -> None:
-        asked["retrain"].set()
         with lock:
             order.append("retrain")
 
     with lock:
         threads = []
-        for name, target in (("refit", refit), ("retrain", retrain)):
+        for queued, target in enumerate((refit, retrain), start=1):
             threads.append(threading.Thread(target=target))
             threads[-1].start()
-            asked[name].wait(5)
-            time.sleep(0.05)  # the refit asks first and waits
+            wait_until_queued(lock, queued)  # the refit asks first and waits
     for thread in threads:
         thread.join(5)
     assert order == ["retrain", "refit"]

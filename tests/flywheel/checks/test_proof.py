@@ -1,15 +1,14 @@
 """The proof of issue 5 on the default world: injected faults are caught, clean samples pass.
 
-The default world (192 keys, 5,184 samples) is generated and embedded on first use under the
-data directory (``SCANHD_DATA_DIR``, ``var`` by default), as ``make serve`` does; afterwards the
-embedding cache makes each checker run take well under a minute. Sixteen keys of each key-level
+The default world (192 keys, 5,184 samples) is generated and embedded once per test session
+under a temporary data directory, as ``make serve`` does under its own; the embedding cache then
+makes the second checker run take well under a minute. Sixteen keys of each key-level
 fault (432 samples; 16 single views for the odd-view kind) and 60 out-of-profile samples are
 injected, so one missed key of a kind would read 93.8% and fail the 95% bar.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -35,11 +34,19 @@ DESIGNED_FOR = {
 object is recognised with confidence; otherwise knowledge's, since no object that has the
 target is scanned with the parameters of the object's own region."""
 
+RENDER_AND_EMBED_TIMEOUT_S = 3600
+"""The first proof renders and embeds 5,184 photos (over 15 minutes on a busy 2-core machine)."""
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A data directory shared by both proofs, so the world is rendered and embedded once."""
+    return tmp_path_factory.mktemp("proof-data")
+
 
 def _run(
-    profile: SensorProfile, seed: int | None
+    data_dir: Path, profile: SensorProfile, seed: int | None
 ) -> tuple[list[SampleReport], dict[str, FaultKind]]:
-    data_dir = Path(os.environ.get("SCANHD_DATA_DIR", "var"))
     world = default_world(data_dir)
     triplets = read_triplets(world)
     faults: dict[str, FaultKind] = {}
@@ -74,8 +81,11 @@ def _table(
 
 
 @pytest.mark.slow
-def test_injected_faults_are_caught_with_few_false_alarms(profile: SensorProfile) -> None:
-    reports, faults = _run(profile, seed=1)
+@pytest.mark.timeout(RENDER_AND_EMBED_TIMEOUT_S)
+def test_injected_faults_are_caught_with_few_false_alarms(
+    data_dir: Path, profile: SensorProfile
+) -> None:
+    reports, faults = _run(data_dir, profile, seed=1)
     table = _table(reports, faults)
     for kind, criteria in DESIGNED_FOR.items():
         faulty = [report for report in reports if faults.get(report.sample_id) is kind]
@@ -86,8 +96,11 @@ def test_injected_faults_are_caught_with_few_false_alarms(profile: SensorProfile
 
 
 @pytest.mark.slow
-def test_the_clean_default_world_raises_few_false_alarms(profile: SensorProfile) -> None:
-    reports, _ = _run(profile, seed=None)
+@pytest.mark.timeout(RENDER_AND_EMBED_TIMEOUT_S)
+def test_the_clean_default_world_raises_few_false_alarms(
+    data_dir: Path, profile: SensorProfile
+) -> None:
+    reports, _ = _run(data_dir, profile, seed=None)
     table = _table(reports, {})
     for criterion in Criterion:
         assert table["clean"][criterion.value] <= 0.05, (criterion, table["clean"])
