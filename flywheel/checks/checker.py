@@ -20,8 +20,8 @@ from flywheel.checks.appearance import Belief, Vocabulary, check_appearance
 from flywheel.checks.confident import Probabilities, class_thresholds, fit_temperature, softmax
 from flywheel.checks.cross_view import View, check_key
 from flywheel.checks.instruction import check_instruction
-from flywheel.checks.knowledge import check_knowledge
-from flywheel.checks.label_error import check_label_errors
+from flywheel.checks.knowledge import check_knowledge, judges_by_object
+from flywheel.checks.label_error import check_label_errors, yield_to_rules
 from flywheel.checks.margins import ParameterMargin, smallest_margin
 from flywheel.checks.memories import fit_memories, out_of_fold_scores
 from flywheel.checks.parser import ParsedInstruction, Unreadable, parse_instruction
@@ -123,6 +123,12 @@ class ConsistencyChecker:
         self._full_memories()
         return self
 
+    def reference_texts(self) -> dict[str, FloatArray]:
+        """The embedding of each instruction of the reference: a triplet that repeats one is
+        checked without encoding it again (a plant's instructions repeat)."""
+        texts = self._embeddings.texts
+        return {triplet.instruction: texts[row] for row, triplet in enumerate(self._reference)}
+
     def check(self, triplets: Sequence[Triplet], embeddings: Embeddings) -> list[SampleReport]:
         """One report per triplet, every criterion in :class:`Criterion` order."""
         if len(triplets) != len(embeddings):
@@ -147,6 +153,21 @@ class ConsistencyChecker:
             target = _target(reading, triplet.slots)
             named = reading.object_id if isinstance(reading, ParsedInstruction) else None
             belief = judged.beliefs[row]
+            knowledge = check_knowledge(
+                reading,
+                triplet.parameters,
+                belief,
+                self.config.min_object_share,
+                self.config.min_recognition_confidence,
+            )
+            label_result = label_results[row]
+            if (
+                isinstance(reading, ParsedInstruction)
+                and knowledge.passed
+                and not knowledge.skipped
+                and judges_by_object(reading, belief, self.config.min_recognition_confidence)
+            ):
+                label_result = yield_to_rules(label_result, knowledge)
             results = {
                 Criterion.INSTRUCTION: check_instruction(reading, triplet.slots),
                 Criterion.APPEARANCE: check_appearance(
@@ -159,14 +180,8 @@ class ConsistencyChecker:
                 ),
                 Criterion.CROSS_VIEW: cross_results[row],
                 Criterion.PHYSICAL: check_physical(self.profile, triplet.parameters),
-                Criterion.LABEL_ERROR: replace(label_results[row], margin=judged.margins[row]),
-                Criterion.KNOWLEDGE: check_knowledge(
-                    reading,
-                    triplet.parameters,
-                    belief,
-                    self.config.min_object_share,
-                    self.config.min_recognition_confidence,
-                ),
+                Criterion.LABEL_ERROR: replace(label_result, margin=judged.margins[row]),
+                Criterion.KNOWLEDGE: knowledge,
             }
             reports.append(SampleReport(triplet.id, tuple(results[name] for name in Criterion)))
         return reports

@@ -2,10 +2,12 @@
 
 All views of a key carry one instruction and one configuration, so a view whose parameters
 differ from the key's majority is named, with what differs. The model's out-of-sample
-predictions across the views should agree too; since a single unusual view is common (the
-memories see the photo), a key fails that part only when, for some parameter, no level is
-predicted by at least ``min_agreement`` of its views, and then the views that differ from the
-most common prediction are named.
+predictions across the views are compared too: when, for some parameter, no level is predicted
+by at least ``min_agreement`` of the views, the views that differ from the most common
+prediction are named, as a note that passes. Such a split says the memories are unsure of the
+key under its lightings, not that its views disagree, and the checks decide on the views'
+evidence pooled (label_error); on a validation world it failed no injected fault and one clean
+key, and on the default world one clean key.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from flywheel.checks.results import CheckResult, Criterion
 from scanhd.profile import Level
 
 NAME = Criterion.CROSS_VIEW
+UNSTABLE = "predictions differ across views"
 _NAMED_VIEWS = 6
 """How many differing views a reason lists before it only counts the rest."""
 
@@ -45,7 +48,7 @@ def check_key(key: str, views: Sequence[View], min_agreement: float) -> dict[str
         if view.id in results:
             continue
         if unstable is not None:
-            results[view.id] = CheckResult.fail(NAME, "predictions differ across views", unstable)
+            results[view.id] = CheckResult(NAME, True, unstable, UNSTABLE)
         else:
             results[view.id] = CheckResult.ok(
                 NAME,

@@ -30,6 +30,15 @@ from flywheel.knowledge import OBJECTS_BY_ID, canonical_parameters, get_object
 NAME = Criterion.KNOWLEDGE
 
 
+def judges_by_object(parsed: ParsedInstruction, belief: Belief, min_confidence: float) -> bool:
+    """Whether the rules are applied to one object: the one named, or one seen with confidence.
+
+    Only then does a pass vouch for the label; otherwise it says only that some object with the
+    target would be scanned so.
+    """
+    return parsed.object_id is not None or recognised(belief, min_confidence) is not None
+
+
 def check_knowledge(
     parsed: ParsedInstruction | Unreadable,
     parameters: Mapping[str, object],
@@ -46,7 +55,7 @@ def check_knowledge(
         return CheckResult.skip(NAME, "no object labels", NO_LABELS)
     slots = parsed.slots
     ranked = sorted(belief, key=lambda label: -belief[label])
-    confident = parsed.object_id is not None or recognised(belief, min_confidence) is not None
+    confident = judges_by_object(parsed, belief, min_confidence)
     if parsed.object_id is not None:
         plausible = [parsed.object_id]
     elif confident:

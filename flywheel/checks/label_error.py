@@ -8,11 +8,20 @@ candidates, so a candidate alone is weak evidence: the check fails a sample only
 level that disagrees also has at least ``min_confidence`` probability (0.9 keeps the clean
 world's false alarms near 3%; 0.8 gave 9%). Every other candidate passes with its rank in the
 reason, so a reviewer can still work down the ranking.
+
+The memories cannot know a region's surface from a photo of the whole object unless they saw
+that object's region in another key, so on a combination seen nowhere else they disagree with a
+correct label at over 90% (four clean keys of the default world, seven of a validation world).
+The canonical rules, applied to the object the instruction names or the recogniser is sure of,
+are the stronger witness: when they give exactly the label, a confident disagreement passes as
+a possible issue (:func:`yield_to_rules`). On the validation world this kept no clean key
+failing and lost no injected fault (the wrong parameters it failed, knowledge failed too).
 """
 
 from __future__ import annotations
 
 from collections.abc import Hashable, Sequence
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -106,6 +115,19 @@ def check_label_errors(
                 )
             )
     return results
+
+
+def yield_to_rules(result: CheckResult, rules: CheckResult) -> CheckResult:
+    """``result`` passed as a possible issue when it failed; ``rules`` is the knowledge check's
+    pass on the same sample, judged by the object named or recognised with confidence."""
+    if result.passed:
+        return result
+    return replace(
+        result,
+        passed=True,
+        cause=POSSIBLE,
+        reason=f"the label is {rules.reason}, which outweighs the memories: {result.reason}",
+    )
 
 
 def _disagreement(

@@ -144,6 +144,33 @@ def test_a_wrong_label_is_still_caught_with_or_without_a_confident_recognition(
         assert "exposure_time is 240 but the rules give 120" in knowledge.reason
 
 
+def test_memories_that_disagree_with_what_the_rules_give_the_named_object_are_a_note(
+    checker: ConsistencyChecker, small_triplets: tuple[Triplet, ...], small_embeddings: Embeddings
+) -> None:
+    # Photos of the heat sink, which is scanned nothing like the green PCB's solder joints: the
+    # memories confidently give other parameters than the label.
+    unnamed, embeddings = _key_seen_as(
+        ["gpu_heatsink"], CANONICAL, small_triplets, small_embeddings
+    )
+    for report in checker.check(unnamed, embeddings):
+        label = report.result(Criterion.LABEL_ERROR)
+        assert not label.passed and label.cause == "held-out memories confidently disagree"
+    # Once the instruction names the object, the rules give exactly this label for it.
+    named = [
+        replace(view, instruction="check the solder joints of the green PCB up close")
+        for view in unnamed
+    ]
+    for report in checker.check(named, embeddings):
+        assert report.result(Criterion.KNOWLEDGE).passed
+        label = report.result(Criterion.LABEL_ERROR)
+        assert label.passed and label.cause == "possible label issue"
+        assert label.reason.startswith(
+            "the label is canonical for local_detail (fine, local) on 'solder joints' on "
+            "pcb_green, which outweighs the memories: "
+        )
+        assert "sampling_frequency is labelled 1000 but memories" in label.reason
+
+
 def test_every_report_names_the_memories_closest_call(
     checker: ConsistencyChecker,
     profile: SensorProfile,

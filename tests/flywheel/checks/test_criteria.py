@@ -264,10 +264,11 @@ def test_cross_view_names_the_one_view_with_other_parameters() -> None:
     assert "the other 26 views of key k1" in results["v5"].reason
 
 
-def test_cross_view_fails_a_key_whose_predictions_split_and_names_the_views() -> None:
+def test_a_key_whose_predictions_split_passes_with_a_note_naming_the_views() -> None:
     split = [0] * 10 + [1] * 9 + [2] * 8
     results = check_key("k1", _views(27, split), 0.4)
-    assert not any(result.passed for result in results.values())
+    assert all(result.passed and not result.skipped for result in results.values())
+    assert {result.cause for result in results.values()} == {"predictions differ across views"}
     reason = results["v0"].reason
     assert (
         "exposure_time splits across the 27 views of key k1 (60 on 10, 120 on 9, 240 on 8)"
