@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import pickle
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -61,6 +62,9 @@ class StoreChecker:
         self._reference_id: int | None = None
         self._texts: dict[str, FloatArray] = {}
         """Instruction embeddings of earlier fits (used by the fitting thread only)."""
+        self._checked_texts: dict[str, FloatArray] = {}
+        """Instruction embeddings for checks: the reference's, and those encoded since."""
+        self._checked_texts_lock = threading.Lock()
 
     @property
     def fitted(self) -> bool:
@@ -85,7 +89,7 @@ class StoreChecker:
         if not isinstance(checker, ConsistencyChecker):
             logger.error("stored consistency reference %d is not a checker, ignored", newest.id)
             return
-        self._checker, self._reference_id = checker, newest.id
+        self._use(checker, newest.id)
         logger.info("consistency reference %d in use (%d samples)", newest.id, newest.samples)
 
     def update_reference(self) -> bool:
@@ -121,7 +125,7 @@ class StoreChecker:
         data = pickle.dumps(checker, protocol=pickle.HIGHEST_PROTOCOL)
         with transaction(self._sessions) as session:
             row = check_references.add(session, data, len(rows), through_event)
-        self._checker, self._reference_id = checker, row.id
+        self._use(checker, row.id)
         logger.info(
             "consistency reference %d fitted on %d canonical samples (%.1f MB)",
             row.id,
@@ -130,15 +134,23 @@ class StoreChecker:
         )
         return True
 
+    def _use(self, checker: ConsistencyChecker, reference_id: int) -> None:
+        with self._checked_texts_lock:
+            self._checked_texts = checker.reference_texts()
+        self._checker, self._reference_id = checker, reference_id
+
     def check_sample(self, session: Session, sample: Sample) -> list[dict[str, Any]]:
         """Every criterion's result on one stored sample, as JSON."""
         triplet = triplet_of(sample)
         checker = self._checker
         if checker is None:
             return [result.to_json() for result in self._without_reference(triplet)]
+        # Under the lock, as checks run in request threads: a known instruction is a lookup, a
+        # new one is encoded once (the encoder would take one thread at a time anyway).
+        with self._checked_texts_lock:
+            texts = text_embeddings(self._encoder, [sample.instruction], self._checked_texts)
         embeddings = Embeddings(
-            image_embeddings(session, [sample], self._encoder, self._photos),
-            text_embeddings(self._encoder, [sample.instruction]),
+            image_embeddings(session, [sample], self._encoder, self._photos), texts
         )
         [report] = checker.check([triplet], embeddings)
         return [result.to_json() for result in report.results]
