@@ -9,7 +9,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.metrics import f1_score
 
 from scanhd.profile import SensorProfile
 
@@ -28,6 +27,8 @@ def parameter_metrics(
     if truth.shape != predicted.shape:
         raise ValueError(f"truth {truth.shape} and predictions {predicted.shape} differ in shape")
     result: dict[str, dict[str, Any]] = {}
+    from sklearn.metrics import f1_score  # imported on use: importing training needs no sklearn
+
     for k, spec in enumerate(profile.parameters):
         right = truth[:, k] == predicted[:, k]
         near = np.abs(truth[:, k] - predicted[:, k]) <= 1

@@ -11,12 +11,15 @@ against 3% without it.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
 
 from scanhd.encoders.base import FloatArray
+
+if TYPE_CHECKING:
+    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
 
 Probabilities = NDArray[np.float64]
 
@@ -40,6 +43,10 @@ class ObjectRecogniser:
         # One class leaves nothing to discriminate; every photo is that object.
         self._model = None
         if len(present) > 1:
+            # Imported on fitting only (a stored one imports it as it loads): commands that
+            # check nothing start without scikit-learn.
+            from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+
             self._model = LinearDiscriminantAnalysis(solver="lsqr", shrinkage="auto").fit(
                 images, list(labels)
             )

@@ -38,8 +38,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
-from sklearn.linear_model import LogisticRegression
 
 from scanhd.encoders.base import FloatArray
 from scanhd.errors import NotFittedError
@@ -299,6 +297,10 @@ class IntentReader:
             distinct.setdefault((texts[row].tobytes(), str(values[row])), row)
         inputs = texts[list(distinct.values())].astype(np.float64)
         basis = _row_space(inputs)
+        # Imported on fitting only: a fitted reader is arrays, and commands that load models or
+        # none start seconds sooner without scikit-learn.
+        from sklearn.linear_model import LogisticRegression
+
         model = LogisticRegression(C=regularisation or self.regularisation, max_iter=3000)
         model.fit(inputs @ basis.T, [str(values[row]) for row in distinct.values()])
         return _as_linear(model.coef_ @ basis, model.intercept_, model.classes_, vocabulary)
@@ -311,6 +313,8 @@ class IntentReader:
         inputs = images[known].astype(np.float64)
         # Standardised first: the shrinkage pulls the covariance towards a scaled identity.
         mean, std = inputs.mean(axis=0), np.where(inputs.std(axis=0) > 1e-9, inputs.std(axis=0), 1)
+        from sklearn.discriminant_analysis import LinearDiscriminantAnalysis  # see _text_reader
+
         model = LinearDiscriminantAnalysis(solver="lsqr", shrinkage="auto")
         model.fit((inputs - mean) / std, [str(objects[row]) for row in known])
         # x -> ((x - mean) / std) @ coef.T + b folds into one affine map of x.
