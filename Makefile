@@ -57,6 +57,7 @@ bench: install
 	$(PY) -m benchmarks.photos
 	$(PY) -m benchmarks.flywheel
 	$(PY) -m benchmarks.labelstudio
+	$(PY) -m benchmarks.startup
 	$(PY) -m benchmarks.service
 	$(PY) -m benchmarks.soak
 
