@@ -7,6 +7,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from hypothesis.configuration import set_hypothesis_home_dir
 
 from flywheel.store.database import sqlite_url, upgrade
 from scanhd.profile import SensorProfile, load_profile
@@ -26,6 +27,14 @@ def postgres_unavailable() -> None:
     if os.environ.get(REQUIRE_ENV) == "1":
         pytest.fail(f"{INSTALL_HINT}, and {REQUIRE_ENV}=1 requires it")
     pytest.skip(INSTALL_HINT)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def hypothesis_home(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Hypothesis keeps its examples and caches here rather than in ``./.hypothesis``."""
+    home = tmp_path_factory.mktemp("hypothesis")
+    set_hypothesis_home_dir(home)
+    return home
 
 
 @pytest.fixture(scope="session")
