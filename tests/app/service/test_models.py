@@ -14,6 +14,8 @@ from tests.app.service.conftest import Artifact, Service, register
 from tests.app.service.errors import assert_error
 
 FOLLOW_WINDOW_S = 5.0
+ANSWERS_WAIT_S = 60.0
+"""How long the concurrent recommends may take to record their first answers."""
 
 
 def activate(service: Service, version: str, key: str = "admin") -> Any:
@@ -109,7 +111,13 @@ def test_concurrent_recommends_during_an_activation_all_succeed(
 
     with ThreadPoolExecutor(4) as pool:
         futures = [pool.submit(recommend_until_activated, index) for index in range(4)]
+        deadline = time.monotonic() + ANSWERS_WAIT_S
         while service.count(RecommendationRecord) < 4:
+            # A failed recommend ends its thread: say why rather than wait for answers.
+            for future in futures:
+                if future.done():
+                    future.result()
+            assert time.monotonic() < deadline, "four answers not recorded in time"
             time.sleep(0.01)
         assert activate(service, second_model.version).status_code == 200
         activated.set()

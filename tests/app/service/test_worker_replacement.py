@@ -23,6 +23,9 @@ REPLACED_WITHIN_S = 60.0
 """Give up on a replacement after this long: a cell that ran a minute at half capacity after one
 worker died is the failure this test is about (it was 90 s). A replacement takes a few seconds."""
 
+ACCEPTED_WITHIN_S = 10.0
+"""Give up on idle workers accepting new connections after this long."""
+
 
 @pytest.fixture(scope="module")
 def server(
@@ -143,6 +146,18 @@ def replacement_after_kill(
     raise AssertionError(f"worker {victim} was not replaced within {REPLACED_WITHIN_S:g} s")
 
 
+def accepting_workers(served: ServerProcess, local_ports: list[int]) -> set[int]:
+    """The workers holding the server side of the connections from ``local_ports``, once every
+    one of them has been accepted (an unaccepted connection is held by no process)."""
+    deadline = time.monotonic() + ACCEPTED_WITHIN_S
+    while True:
+        holders = [_holders(_socket_inode(served.port, port)) for port in local_ports]
+        if all(holders):
+            return {min(pids) for pids in holders}
+        assert time.monotonic() < deadline, f"{holders.count(set())} connections not accepted"
+        time.sleep(0.05)
+
+
 def listening_sockets_by_worker(served: ServerProcess, workers: set[int]) -> dict[int, set[str]]:
     """For each worker pid, the inodes of the sockets listening on the server's port it holds."""
     held: dict[int, set[str]] = {pid: set() for pid in workers}
@@ -166,9 +181,8 @@ def test_each_worker_listens_on_a_socket_of_its_own(
     assert first != second, f"both workers listen on socket {first}"
     connections = [served.socket() for _ in range(16)]
     try:
-        time.sleep(0.5)  # the workers accept them
         local_ports = [connection.getsockname()[1] for connection in connections]
-        accepted_by = {_holder(_socket_inode(served.port, port)) for port in local_ports}
+        accepted_by = accepting_workers(served, local_ports)
     finally:
         for connection in connections:
             connection.close()
