@@ -9,6 +9,10 @@ from scanhd.errors import NotFittedError
 TEXT_DRIVEN, INTERACTION, IMAGE_DRIVEN = (0, 1), 2, (3, 4)
 SEEDED = ("obs_only", "early_fusion", "late_fusion", "torchhd", "hgb_fusion")
 
+# The first test fits every baseline (the module's fixture): over 15 minutes on a 2-core machine
+# shared with other work.
+pytestmark = pytest.mark.timeout(1800)
+
 # Each text cluster is one inspection target; the instruction wording varies by template only,
 # and the variants differ in case and punctuation so that the lookup must normalise them.
 TARGETS = ("screen", "solder joints", "handle", "top face", "leads", "cavity")
