@@ -59,6 +59,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("recommend: --image needs --instruction")
         if arguments.batch is not None and arguments.instruction is not None:
             parser.error("recommend: --instruction goes with --image, not with --batch")
+    if arguments.handler is _train:
+        try:
+            arguments.config = TrainingConfig(
+                **{item.name: getattr(arguments, item.name) for item in fields(TrainingConfig)}
+            )
+        except ValueError as error:
+            parser.error(f"train: {error}")
     try:
         arguments.handler(arguments)
         sys.stdout.flush()  # a reader that went away shows here, not at exit
@@ -179,11 +186,10 @@ def _train(arguments: argparse.Namespace) -> None:
         clip_model=arguments.clip_model,
         clip_checkpoint=arguments.clip_checkpoint,
     )
-    config = TrainingConfig(
-        **{item.name: getattr(arguments, item.name) for item in fields(TrainingConfig)}
-    )
     cache = EmbeddingCache(arguments.data_dir / "embeddings", encoder)
-    model = train_model(dataset, profile, encoder, cache, config, progress=not arguments.quiet)
+    model = train_model(
+        dataset, profile, encoder, cache, arguments.config, progress=not arguments.quiet
+    )
     artifact.save(arguments.out, model.recommender, model.manifest)
     print(
         f"model {model.version} -> {arguments.out} "

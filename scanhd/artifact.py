@@ -176,7 +176,10 @@ def _saved_hyperparameters(name: str, manifest: dict[str, Any]) -> Hyperparamete
     unknown = sorted(set(recorded) - {item.name for item in fields(Hyperparameters)})
     if unknown:
         raise ArtifactError(f"{name}: hyperparameters this build does not know: {unknown}")
-    return Hyperparameters(**recorded)
+    try:
+        return Hyperparameters(**recorded)
+    except ValueError as exc:
+        raise ArtifactError(f"{name}: {exc}") from exc
 
 
 def ensure_encoder(manifest: dict[str, Any], encoder_fingerprint: str, name: str) -> None:

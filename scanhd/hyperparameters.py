@@ -10,7 +10,7 @@ docstring names the section of ``docs/experiments.md`` that chose it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
-from typing import Any, Literal
+from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 from scanhd.hd.configurations import DEFAULT_UNKNOWN_PENALTY
 from scanhd.hd.encoding import (
@@ -23,7 +23,6 @@ from scanhd.hd.memory import DEFAULT_MARGIN
 from scanhd.intent.readers import Modalities
 
 Encoding = Literal["slots", "projection"]
-ENCODINGS: tuple[Encoding, ...] = ("slots", "projection")
 DEFAULT_ENCODING: Encoding = "slots"
 """The slots encoding; chosen over the projection encoding in "Settings of the readers and the
 slot blocks" (docs/experiments.md)."""
@@ -100,6 +99,21 @@ class Hyperparameters:
             "project the embeddings themselves (projection)"
         },
     )
+
+    def __post_init__(self) -> None:
+        for name, least in (("dim", 1), ("epochs", 0), ("batch_size", 1)):
+            if not getattr(self, name) >= least:
+                raise ValueError(f"{name} must be at least {least}, not {getattr(self, name)!r}")
+        for name in ("image_offset", "margin", "unknown_penalty"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be 0 or more, not {getattr(self, name)!r}")
+        if not 0 <= self.unimodal_share <= 1:
+            raise ValueError(f"unimodal_share must lie in 0..1, not {self.unimodal_share!r}")
+        for name, kind in get_type_hints(Hyperparameters).items():
+            if get_origin(kind) is Literal and getattr(self, name) not in get_args(kind):
+                raise ValueError(
+                    f"{name} must be one of {get_args(kind)}, not {getattr(self, name)!r}"
+                )
 
     def to_json(self) -> dict[str, Any]:
         """The hyperparameters alone (also of a subclass such as a training configuration)."""

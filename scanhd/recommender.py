@@ -23,7 +23,7 @@ from scanhd.hd.encoding import BindingEncoder
 from scanhd.hd.memory import AssociativeMemory
 from scanhd.hd.ops import FloatArray
 from scanhd.hd.readout import READOUTS, Readout, ReadoutMemory
-from scanhd.hyperparameters import ENCODINGS, Hyperparameters
+from scanhd.hyperparameters import Hyperparameters
 from scanhd.intent.annotations import Annotations
 from scanhd.intent.encoder import IntentEncoder
 from scanhd.profile import Driver, Level, SensorProfile
@@ -178,13 +178,6 @@ class ScanHDRecommender:
         annotations: Annotations | None,
     ) -> FloatArray:
         """Fit the encoder and reset the memories; -> the training hypervectors ``(n, D)``."""
-        hyper = self.hyperparameters
-        if hyper.encoding not in ENCODINGS:
-            raise ValueError(f"encoding must be one of {ENCODINGS}, not {hyper.encoding!r}")
-        if not hyper.unknown_penalty >= 0:
-            raise ValueError(f"unknown_penalty must be 0 or more, not {hyper.unknown_penalty!r}")
-        if hyper.readouts not in ("by_driver", "whole"):
-            raise ValueError(f"readouts must be by_driver or whole, not {hyper.readouts!r}")
         self.encoder_ = self._encoder()
         if isinstance(self.encoder_, IntentEncoder):
             if annotations is None:

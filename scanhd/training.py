@@ -42,6 +42,15 @@ class TrainingConfig(Hyperparameters):
         metadata={"help": "how often an answer whose margins clear the review margins is right"},
     )
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 0 < self.validation_share < 1:
+            raise ValueError(
+                f"validation_share must lie between 0 and 1, not {self.validation_share!r}"
+            )
+        if not 0 < self.review_precision <= 1:
+            raise ValueError(f"review_precision must lie in (0, 1], not {self.review_precision!r}")
+
     def recommender(self, profile: SensorProfile) -> ScanHDRecommender:
         """An untrained recommender with these hyperparameters."""
         return ScanHDRecommender(profile, Hyperparameters(**self.to_json()))

@@ -237,3 +237,24 @@ def test_every_training_option_reaches_the_model(
     manifest = artifact.load(model).manifest
     assert manifest["metrics"]["config"] == asdict(TrainingConfig(**chosen))  # type: ignore[arg-type]
     assert manifest["hyperparameters"] == TrainingConfig(**chosen).to_json()  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("option", "message"),
+    [
+        ("--batch-size=0", "batch_size must be at least 1, not 0"),
+        ("--unimodal-share=1.5", "unimodal_share must lie in 0..1, not 1.5"),
+        ("--validation-share=1", "validation_share must lie between 0 and 1, not 1.0"),
+        ("--margin=-0.1", "margin must be 0 or more, not -0.1"),
+    ],
+)
+def test_a_training_setting_out_of_range_is_a_usage_error(
+    option: str, message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as refused:
+        main(
+            ["train", "--out", str(tmp_path / "model.scanhd"), "--data-dir", str(tmp_path), option]
+        )
+    assert refused.value.code == 2
+    assert f"train: {message}" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

@@ -159,7 +159,7 @@ def test_a_model_saved_with_a_learning_rate_loads_and_answers_the_same(
     )
 
 
-def test_a_hyperparameter_this_build_does_not_know_is_refused(
+def test_a_hyperparameter_unknown_or_out_of_range_is_refused(
     saved: tuple[Path, ScanHDRecommender], tmp_path: Path
 ) -> None:
     path, _ = saved
@@ -168,6 +168,9 @@ def test_a_hyperparameter_this_build_does_not_know_is_refused(
         ArtifactError, match=r"hyperparameters this build does not know: \['warmup'\]"
     ):
         artifact.load(tmp_path / "newer.scanhd")
+    rewrite(path, tmp_path / "broken.scanhd", {"batch_size": 0})
+    with pytest.raises(ArtifactError, match="batch_size must be at least 1, not 0"):
+        artifact.load(tmp_path / "broken.scanhd")
 
 
 def test_a_model_saved_before_joint_decoding_loads_with_independent_decoding(

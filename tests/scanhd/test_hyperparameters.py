@@ -1,5 +1,7 @@
 from dataclasses import fields
 
+import pytest
+
 from scanhd.hyperparameters import Hyperparameters
 from scanhd.profile import SensorProfile
 from scanhd.training import TrainingConfig
@@ -13,3 +15,21 @@ def test_a_training_configuration_gives_the_recommender_its_hyperparameters_alon
     assert type(recommender.hyperparameters) is Hyperparameters
     assert recommender.hyperparameters == Hyperparameters(dim=512, epochs=2)
     assert list(config.to_json()) == [item.name for item in fields(Hyperparameters)]
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"encoding": "pixels"}, "encoding must be one of ('slots', 'projection'), not 'pixels'"),
+        ({"readouts": "some"}, "readouts must be one of ('by_driver', 'whole'), not 'some'"),
+        ({"dim": 0}, "dim must be at least 1, not 0"),
+        ({"unknown_penalty": -1.0}, "unknown_penalty must be 0 or more, not -1.0"),
+        ({"review_precision": 0.0}, "review_precision must lie in (0, 1], not 0.0"),
+    ],
+)
+def test_a_setting_out_of_range_is_refused_when_the_configuration_is_made(
+    changes: dict[str, object], message: str
+) -> None:
+    with pytest.raises(ValueError) as refused:
+        TrainingConfig(**changes)  # type: ignore[arg-type]
+    assert str(refused.value) == message
