@@ -8,10 +8,10 @@ export TRANSFORMERS_OFFLINE := 1
 
 .PHONY: install label-studio test test-fast lint serve train evaluate bench chaos smoke-test clean
 
-$(VENV)/.installed: pyproject.toml tests/labelstudio-requirements.txt
+$(VENV)/.installed: pyproject.toml constraints.txt tests/labelstudio-requirements.txt
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,clip]'
+	$(PY) -m pip install --quiet -c constraints.txt -e '.[dev,clip]'
 	$(PY) -m pip install --quiet -r tests/labelstudio-requirements.txt
 	$(PY) -m pip install --quiet --no-deps label-studio-sdk==2.1.2
 	touch $@
