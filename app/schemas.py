@@ -247,7 +247,11 @@ class ReviewItemPublic(BaseModel):
     created_at: datetime
     source: str = Field(description="check, live (a doubtful recommendation) or feedback.")
     priority: int
-    uncertainty: float
+    uncertainty: float = Field(
+        description="How strongly the item was flagged, which orders items of one priority: the"
+        " highest score of its failing checks, a live answer's doubt, or the weight of a"
+        " feedback outcome. The model's own doubt is `margin`."
+    )
     margin: float | None = Field(
         description="The model's smallest parameter margin on the item (best level's similarity"
         " minus the second's; smaller is less sure), null without model scores."
