@@ -18,6 +18,8 @@ from typing import Any
 import httpx
 import pytest
 
+from tests.processes import stop
+
 ROOT = Path(__file__).resolve().parent.parent
 VENV_ENV = "SCANHD_LABEL_STUDIO_VENV"
 REQUIRE_ENV = "SCANHD_REQUIRE_LABEL_STUDIO"
@@ -103,12 +105,7 @@ def running_label_studio(data_dir: Path) -> Iterator[LabelStudio]:
         _wait_until_ready(server, process, data_dir)
         yield server
     finally:
-        process.terminate()
-        try:
-            process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+        stop(process)
         log.close()
 
 

@@ -15,12 +15,12 @@ import pytest
 from sqlalchemy import func, select
 
 from flywheel.retraining import Retrainer
-from flywheel.store import samples
 from flywheel.store.database import transaction
 from flywheel.store.models import RetrainJob, ReviewItem, Sample
 from scanhd.profile import SensorProfile
 from tests.app.review_page.conftest import queue_saturated_scan, review_item_of
 from tests.app.service.conftest import Artifact, Service, register, role_keys, running
+from tests.canonical import add_canonical_samples
 
 SVG = "{http://www.w3.org/2000/svg}"
 CHARTS = ("queue", "verdicts", "alarms", "models", "retrains")
@@ -63,28 +63,13 @@ def table_rows(html: str, name: str) -> int:
 
 def add_holdout_samples(service: Service, photos: list[Path], count: int) -> None:
     with transaction(service.state.sessions) as session:
-        for index, path in enumerate(photos[:count]):
-            sha256 = service.state.photos.put(session, path.read_bytes())
-            row = samples.add_sample(
-                session,
-                samples.SampleInput(
-                    instruction="check the solder joints up close",
-                    photo_sha256=sha256,
-                    parameters={
-                        "sampling_frequency": 1000,
-                        "measurement_range_x": "quarter",
-                        "exposure_time": 120,
-                        "cmos_dynamic_range": 9,
-                        "light_intensity": "normal",
-                    },
-                    provenance="import",
-                    key=f"held-{index}",
-                    split="holdout",
-                ),
-                actor="test",
-                reason="test",
-            )
-            samples.set_status(session, row, "canonical", actor="test", reason="test")
+        add_canonical_samples(
+            session,
+            service.state.photos,
+            [path.read_bytes() for path in photos[:count]],
+            split="holdout",
+            key_prefix="held-",
+        )
 
 
 def another_level(profile: SensorProfile, name: str, value: Any) -> Any:

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from tests.postgres import free_port
+from tests.processes import stop
 
 START_TIMEOUT_S = 180
 """A worker loads the encoder and the model before it is ready; a busy 2-core machine is slow."""
@@ -76,12 +77,7 @@ def serving(
         _wait_until_ready(server, process)
         yield server
     finally:
-        process.terminate()
-        try:
-            process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+        stop(process)
 
 
 def _wait_until_ready(server: ServerProcess, process: subprocess.Popen[bytes]) -> None:

@@ -20,18 +20,19 @@ from typing import Any
 import httpx
 import pytest
 
-from flywheel.store import samples
 from flywheel.store.database import make_engine, session_factory, transaction, upgrade
 from flywheel.store.photo_database import DatabasePhotoStore
 from scanhd.profile import SensorProfile
+from tests import canonical
 from tests.app.service.conftest import Artifact, register, role_keys
 from tests.app.service.server_process import serving
-from tests.app.service.worker_process import start_worker, stop
+from tests.app.service.worker_process import start_worker
 from tests.postgres import PostgresServer
+from tests.processes import stop
 
 pytestmark = pytest.mark.slow
 
-INSTRUCTION = "check the solder joints up close"
+INSTRUCTION = canonical.INSTRUCTION
 HEARTBEAT_S, TAKEOVER_S = 0.25, 2.0
 FLYWHEEL = {
     "retrain_heartbeat_seconds": HEARTBEAT_S,
@@ -116,28 +117,13 @@ def add_canonical_samples(url: str, photos: list[Path], split: str) -> None:
     engine = make_engine(url)
     try:
         with transaction(session_factory(engine)) as session:
-            for index, path in enumerate(photos):
-                sha256 = DatabasePhotoStore().put(session, path.read_bytes())
-                row = samples.add_sample(
-                    session,
-                    samples.SampleInput(
-                        instruction=INSTRUCTION,
-                        photo_sha256=sha256,
-                        parameters={
-                            "sampling_frequency": 1000,
-                            "measurement_range_x": "quarter",
-                            "exposure_time": 120,
-                            "cmos_dynamic_range": 9,
-                            "light_intensity": "normal",
-                        },
-                        provenance="import",
-                        key=f"{split}-{index}",
-                        split=split,
-                    ),
-                    actor="test",
-                    reason="test",
-                )
-                samples.set_status(session, row, "canonical", actor="test", reason="test")
+            canonical.add_canonical_samples(
+                session,
+                DatabasePhotoStore(),
+                [path.read_bytes() for path in photos],
+                split=split,
+                key_prefix=f"{split}-",
+            )
     finally:
         engine.dispose()
 

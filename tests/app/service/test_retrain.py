@@ -17,8 +17,8 @@ from typing import Any
 import httpx
 import pytest
 
-from flywheel.store import samples
 from flywheel.store.database import transaction
+from tests import canonical
 from tests.app.service.conftest import (
     Artifact,
     Service,
@@ -27,7 +27,8 @@ from tests.app.service.conftest import (
     running,
     worker_beside,
 )
-from tests.app.service.worker_process import ROOT, start_worker, stop, working
+from tests.app.service.worker_process import ROOT, start_worker, working
+from tests.processes import stop
 
 HEARTBEAT_S, TAKEOVER_S = 0.25, 2.0
 ALWAYS_PROMOTED = {"retrain_tolerance_points": 100}
@@ -49,27 +50,7 @@ def wait_for(service: Service, job: dict[str, Any], within_s: float = 120) -> di
 def add_canonical_samples(service: Service, photo: bytes) -> None:
     """Two canonical training samples of one photo, under keys of their own."""
     with transaction(service.state.sessions) as session:
-        sha256 = service.state.photos.put(session, photo)
-        for index in range(2):
-            row = samples.add_sample(
-                session,
-                samples.SampleInput(
-                    instruction="check the solder joints up close",
-                    photo_sha256=sha256,
-                    parameters={
-                        "sampling_frequency": 1000,
-                        "measurement_range_x": "quarter",
-                        "exposure_time": 120,
-                        "cmos_dynamic_range": 9,
-                        "light_intensity": "normal",
-                    },
-                    provenance="import",
-                    key=f"k{index}",
-                ),
-                actor="test",
-                reason="test",
-            )
-            samples.set_status(session, row, "canonical", actor="test", reason="test")
+        canonical.add_canonical_samples(session, service.state.photos, [photo, photo])
 
 
 def post_retrain(service: Service, key: str = "admin") -> httpx.Response:

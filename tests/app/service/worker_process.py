@@ -11,6 +11,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from tests.processes import stop
+
 START_TIMEOUT_S = 120
 """The worker loads the encoder before its loops start; a busy 2-core machine is slow."""
 ROOT = Path(__file__).resolve().parents[3]
@@ -42,16 +44,6 @@ def start_worker(
         assert time.monotonic() < deadline, f"the worker did not start in {START_TIMEOUT_S} s"
         time.sleep(0.2)
     return process
-
-
-def stop(process: subprocess.Popen[bytes]) -> None:
-    if process.poll() is None:
-        process.terminate()
-        try:
-            process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
 
 
 @contextmanager
