@@ -60,6 +60,7 @@ bench: install
 	$(PY) -m benchmarks.startup
 	$(PY) -m benchmarks.service
 	$(PY) -m benchmarks.soak
+	$(PY) -m benchmarks.topology
 
 # Faults under load (kill -9, PostgreSQL stopped, photo disk full); needs root, not run by CI.
 chaos: install
