@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import os
 import shutil
+import sqlite3
 import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from sqlalchemy import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.photo_storage import build_photo_store
@@ -33,6 +35,10 @@ from scanhd.profile import DEFAULT_PROFILE, SensorProfile, load_profile
 from scanhd.training import TrainingConfig
 
 EMBEDDINGS = "embeddings"
+STORE = "store"
+"""The bundle's ready store: a SQLite data dir (database and photos) with the model active and
+the world imported, copied by a first start on an empty SQLite data dir."""
+PHOTOS = "photos"
 DEFAULT_MODEL_NOTE = "default model, trained on the default world at first start"
 
 
@@ -54,13 +60,14 @@ def prepare(settings: Settings, *, progress: bool = True) -> Prepared:
     profile = settings.sensor_profile()  # a bad SCANHD_PROFILE stops the start before anything
     url = settings.resolved_database_url()
     ensure_writable(settings.data_dir)
-    upgrade(url)
+    copied = _copy_baked_store(settings, profile)
+    upgrade(url)  # a copied store made by an older build is migrated to head like any other
     engine = make_engine(url)
     sessions = session_factory(engine)
     try:
         with sessions() as session:
             active = versions.active_version(session)
-        trained = False
+        trained = copied
         if active is None:
             active = _train_first(settings, profile, sessions, progress)
             trained = active is not None
@@ -132,12 +139,27 @@ def _train(
     model = None if baked is None else _load_baked(baked, encoder, profile)
     if model is not None and baked is not None:
         # The bundle's embeddings of every photo and instruction: the import computes none.
-        shutil.copytree(
-            baked.parent / EMBEDDINGS, settings.data_dir / EMBEDDINGS, dirs_exist_ok=True
-        )
+        _copy_embeddings(baked.parent, settings.data_dir)
     cache = EmbeddingCache(settings.data_dir / EMBEDDINGS, encoder)
     if model is None:
         model = _train_on_training_keys(settings, dataset, profile, encoder, cache, progress)
+    return _activate_and_import(
+        settings, profile, sessions, dataset, model, encoder, cache, provenance, note, progress
+    )
+
+
+def _activate_and_import(
+    settings: Settings,
+    profile: SensorProfile,
+    sessions: sessionmaker[Session],
+    dataset: Dataset,
+    model: TrainedModel,
+    encoder: Encoder,
+    cache: EmbeddingCache,
+    provenance: str,
+    note: str,
+    progress: bool,
+) -> str:
     with transaction(sessions) as session:
         versions.add_version(session, model.to_bytes(), model.manifest, note=note)
         versions.set_active(session, model.version, "first start")
@@ -181,9 +203,10 @@ def _train_on_training_keys(
 
 def bake(settings: Settings, bundle: Path, *, progress: bool = True) -> TrainedModel:
     """Train the first start's default model ahead of time into ``bundle`` (the image's build
-    stage does): the generated world, the embeddings of all its photos and instructions, and the
-    model artifact. A first start given the bundle (``SCANHD_FIRST_START_BUNDLE``) imports them
-    in seconds instead of training for minutes."""
+    stage does): the generated world, the embeddings of all its photos and instructions, the
+    model artifact, and a ready SQLite store (:data:`STORE`). A first start given the bundle
+    (``SCANHD_FIRST_START_BUNDLE``) copies that store on an empty SQLite data dir, or imports
+    the rest into its database, instead of training for minutes."""
     profile = settings.sensor_profile()
     dataset = read_dataset(default_world(bundle, settings.first_start_world), profile)
     encoder = build_encoder(
@@ -194,7 +217,94 @@ def bake(settings: Settings, bundle: Path, *, progress: bool = True) -> TrainedM
     # The first start stores every photo's embedding, the held-out ones' too.
     cache.embed_images([sample.image for sample in dataset], progress=progress)
     artifact.save(_bundle_model(bundle, settings), model.recommender, model.manifest)
+    _bake_store(settings, profile, bundle, dataset, model, encoder, cache, progress)
     return model
+
+
+def _bake_store(
+    settings: Settings,
+    profile: SensorProfile,
+    bundle: Path,
+    dataset: Dataset,
+    model: TrainedModel,
+    encoder: Encoder,
+    cache: EmbeddingCache,
+    progress: bool,
+) -> None:
+    """The first start's store made ahead of time, without an API key or a service secret
+    (each installation makes its own), written whole before it takes its place in the bundle."""
+    store = bundle / STORE
+    building = bundle / f"{STORE}.building"
+    shutil.rmtree(building, ignore_errors=True)
+    building.mkdir(parents=True)
+    store_settings = settings.model_copy(
+        update={"data_dir": building, "database_url": None, "photo_store": "directory"}
+    )
+    url = store_settings.resolved_database_url()
+    upgrade(url)
+    engine = make_engine(url)
+    try:
+        _activate_and_import(
+            store_settings,
+            profile,
+            session_factory(engine),
+            dataset,
+            model,
+            encoder,
+            cache,
+            "world",
+            DEFAULT_MODEL_NOTE,
+            progress,
+        )
+    finally:
+        engine.dispose()
+    # One self-contained file: its WAL checkpointed into it, so a plain copy is the whole store.
+    with sqlite3.connect(_sqlite_file(store_settings)) as database:
+        database.execute("PRAGMA journal_mode=DELETE")
+    shutil.rmtree(store, ignore_errors=True)
+    building.rename(store)
+
+
+def _copy_baked_store(settings: Settings, profile: SensorProfile) -> bool:
+    """Copy the bundle's ready store into an empty SQLite data dir (photos and embeddings first,
+    the database last, so a copy cut short is made again by the next start). Only where it
+    fits: the data dir's own SQLite file with directory photos, the generated world, the
+    default profile, and a baked model this encoder and profile accept. Another database (the
+    PostgreSQL of several replicas) imports the bundle's world instead."""
+    database = _sqlite_file(settings)
+    if (
+        settings.database_url is not None
+        or settings.photo_store == "database"
+        or settings.first_start_data is not None
+        or database.exists()
+        or profile.fingerprint()["parameters"] != load_profile().fingerprint()["parameters"]
+    ):
+        return False
+    baked = _baked_model_file(settings)
+    if baked is None or not (baked.parent / STORE / database.name).is_file():
+        return False
+    encoder = build_encoder(
+        settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
+    )
+    if _load_baked(baked, encoder, profile) is None:
+        return False
+    store = baked.parent / STORE
+    print(f"copying the baked store {store}", file=sys.stderr)
+    shutil.copytree(store / PHOTOS, settings.data_dir / PHOTOS, dirs_exist_ok=True)
+    _copy_embeddings(baked.parent, settings.data_dir)
+    partial = database.with_name(f"{database.name}.partial")
+    shutil.copyfile(store / database.name, partial)
+    partial.replace(database)
+    return True
+
+
+def _sqlite_file(settings: Settings) -> Path:
+    """The SQLite file of the data dir's own database (``database_url`` unset)."""
+    return Path(str(make_url(settings.resolved_database_url()).database))
+
+
+def _copy_embeddings(bundle: Path, data_dir: Path) -> None:
+    shutil.copytree(bundle / EMBEDDINGS, data_dir / EMBEDDINGS, dirs_exist_ok=True)
 
 
 def _baked_model_file(settings: Settings) -> Path | None:

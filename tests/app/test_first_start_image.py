@@ -19,12 +19,17 @@ from sqlalchemy import func, select
 
 from app.bootstrap import bake, prepare
 from app.cli import main
+from app.photo_storage import build_photo_store
 from app.settings import Settings
-from flywheel.store import versions
-from flywheel.store.database import make_engine, session_factory
+from flywheel.errors import AuthenticationError
+from flywheel.store import keys, versions
+from flywheel.store.database import make_engine, session_factory, transaction
 from flywheel.store.models import Sample
+from flywheel.store.photo_links import PhotoSigner
 from scanhd.dataset import read_dataset
 from scanhd.profile import load_profile
+from tests.conftest import BACKENDS
+from tests.postgres import PostgresServer
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 NOBODY = 65534
@@ -77,6 +82,55 @@ def test_first_start_imports_the_baked_model_and_world_without_training(
     assert listed == [baked_version]
     assert samples == len(read_dataset(small_world, load_profile()))
     assert not (tmp_path / "data" / "world").exists()  # the world is read from the bundle
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend_name", BACKENDS)
+def test_first_starts_from_one_bundle_share_its_store_but_never_its_key_or_photo_secret(
+    backend_name: str,
+    bundle: tuple[Path, str],
+    tmp_path: Path,
+    small_world: Path,
+    request: pytest.FixtureRequest,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """On SQLite the bundle's ready store is copied; on PostgreSQL its world is imported."""
+    root, baked_version = bundle
+    world_size = len(read_dataset(small_world, load_profile()))
+    starts = []
+    for plant in ("a", "b"):
+        database_url = None
+        if backend_name == "postgresql":
+            server: PostgresServer = request.getfixturevalue("postgres")
+            database_url = server.create_database()
+        settings = Settings(
+            data_dir=tmp_path / plant,
+            database_url=database_url,
+            first_start_world="small",
+            first_start_bundle=root,
+        )
+        prepared = prepare(settings, progress=False)
+        assert prepared.active_version == baked_version and prepared.admin_key is not None
+        url = settings.resolved_database_url()
+        assert _versions_and_samples(url) == ([baked_version], world_size)
+        engine = make_engine(url)
+        photos = build_photo_store(settings, engine)
+        with transaction(session_factory(engine)) as session:
+            sample = session.scalars(select(Sample).limit(1)).one()
+            data, media_type = photos.read(session, sample.photo_sha256)
+            assert media_type == "image/jpeg" and data.startswith(b"\xff\xd8")
+            assert keys.authenticate(session, prepared.admin_key).role == "admin"
+            signer = PhotoSigner.for_service(session, None)
+        engine.dispose()
+        starts.append((settings, prepared.admin_key, signer))
+    copied = "copying the baked store" in capsys.readouterr().err
+    assert copied == (backend_name == "sqlite")
+    (first, first_key, first_signer), (_, second_key, second_signer) = starts
+    assert first_key != second_key and first_signer.secret != second_signer.secret
+    engine = make_engine(first.resolved_database_url())
+    with session_factory(engine)() as session, pytest.raises(AuthenticationError):
+        keys.authenticate(session, second_key)
+    engine.dispose()
 
 
 @pytest.mark.slow
