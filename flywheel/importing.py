@@ -66,6 +66,7 @@ def import_dataset(
     ``image_embeddings`` ``(n, d_o)`` are the dataset's photo embeddings in sample order; the
     photos were decoded to compute them, so they are stored without decoding them again.
     """
+    dataset.require_two_keys("an import (some keys are held out to score retrains)")
     keys = dataset.column("key")
     train = set(training_rows(keys, holdout_share, seed).tolist())
     holdout = {key for row, key in enumerate(keys) if row not in train}

@@ -113,6 +113,16 @@ class Dataset:
         """One string field of every sample, for example ``key`` or ``lighting``."""
         return [str(getattr(sample, field)) for sample in self.samples]
 
+    def require_two_keys(self, purpose: str) -> None:
+        """Refuse, naming the manifest, a dataset whose samples share fewer than two distinct
+        keys: ``purpose`` needs keys on both sides of a split."""
+        distinct = len(set(self.column("key")))
+        if distinct < 2:
+            raise DatasetError(
+                str(self.root / MANIFEST),
+                f"{purpose} needs at least two distinct keys; the samples have {distinct}",
+            )
+
     def line_of_image(self, image: str | None) -> int | None:
         """The manifest line of the first sample whose photo is ``image``, if any."""
         for sample in self.samples:

@@ -126,6 +126,7 @@ def train(
     progress: bool = True,
 ) -> TrainingResult:
     """Train on ``dataset`` and return the recommender with its validation report."""
+    dataset.require_two_keys("training (some keys are held out to calibrate on)")
     images, texts = embed_dataset(dataset, cache, progress=progress)
     annotations = annotate_dataset(dataset, encoder, cache)
     train_rows, validation_rows = key_split(

@@ -96,10 +96,9 @@ def split_rows(
     dataset: Dataset, split: str, seed: int, test_share: float
 ) -> tuple[IntArray, IntArray]:
     """``(train_rows, test_rows)`` of one split and seed; refuses a split with an empty side."""
+    dataset.require_two_keys("every split")
     keys = dataset.column("key")
     source = str(dataset.root / MANIFEST)
-    if len(set(keys)) < 2:
-        raise DatasetError(source, "every split needs at least two distinct keys")
     if split == "row":
         return key_split(keys, test_share, seed)
     factor = dataset.column(split)

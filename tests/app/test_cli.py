@@ -258,3 +258,36 @@ def test_a_training_setting_out_of_range_is_a_usage_error(
     assert refused.value.code == 2
     assert f"train: {message}" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_train_and_import_refuse_a_dataset_of_one_key_by_name(
+    small_world: Path,
+    data_dir: Path,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # Training holds keys out to calibrate on and an import to score retrains: one key is a
+    # dataset error naming the manifest, not a traceback.
+    one_key = tmp_path / "one-key"
+    one_key.mkdir()
+    (one_key / "images").symlink_to(small_world / "images")
+    lines = (small_world / "manifest.jsonl").read_text().splitlines()
+    first = json.loads(lines[0])["key"]
+    kept = [line for line in lines if json.loads(line)["key"] == first]
+    (one_key / "manifest.jsonl").write_text("\n".join(kept) + "\n")
+    model = tmp_path / "model.scanhd"
+    arguments = ["--data", str(one_key), "--out", str(model), "--data-dir", str(data_dir)]
+    assert main(["train", *arguments, "--quiet"]) == 1
+    error = capsys.readouterr().err
+    assert f"scanhd: error: {one_key / 'manifest.jsonl'}: training" in error
+    assert "needs at least two distinct keys; the samples have 1" in error
+    assert not model.exists()
+
+    monkeypatch.setenv("SCANHD_DATABASE_URL", f"sqlite:///{tmp_path / 'scanhd.db'}")
+    monkeypatch.setenv("SCANHD_DATA_DIR", str(data_dir))
+    assert main(["db", "upgrade"]) == 0
+    assert main(["import", "--data", str(one_key), "--quiet"]) == 1
+    error = capsys.readouterr().err
+    assert "an import (some keys are held out to score retrains) needs at least two" in error
+    assert "Traceback" not in error
