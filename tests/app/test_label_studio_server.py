@@ -286,13 +286,12 @@ def test_annotations_made_in_label_studio_become_verdicts_in_the_store(
                     select(Verdict).where(Verdict.sample_id.in_(scanhd.sample_ids))
                 )
             }
-            statuses = dict(
-                session.execute(
+            statuses = {
+                sample_id: status
+                for sample_id, status in session.execute(
                     select(Sample.id, Sample.status).where(Sample.id.in_(scanhd.sample_ids))
                 )
-                .tuples()
-                .all()
-            )
+            }
     finally:
         engine.dispose()
     decisions = {sample_id: verdict.decision for sample_id, verdict in verdicts.items()}
