@@ -46,8 +46,8 @@ from benchmarks.traffic import Answer, Traffic, describe_failures, failures
 from flywheel.synth.world import default_world
 from scanhd.profile import load_profile
 from tests.app.service.server_process import ServerProcess, serving
-from tests.app.service.test_replicas import add_canonical_samples, another_level
 from tests.app.service.worker_process import start_worker
+from tests.canonical import add_canonical_samples_at, another_level
 from tests.postgres import find_binaries
 from tests.postgres import running_server as running_postgres
 from tests.processes import stop
@@ -231,7 +231,7 @@ def bench_recommend_during_retrain(
     idle_answers = idle.stop()
     idle_cpu = (cpu_seconds(worker) - idle_cpu) / (time.monotonic() - started)
 
-    add_canonical_samples(url, list(photos), "train")
+    add_canonical_samples_at(url, list(photos), "train")
     status, queued = post_json(a, "/v1/models/retrain", a.admin_key, {"kind": "full"})
     if status != 202:
         raise RuntimeError(f"retrain answered {status}: {queued}")

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 from sqlalchemy.orm import Session
 
 from flywheel.store import samples
+from flywheel.store.database import make_engine, session_factory, transaction
+from flywheel.store.photo_database import DatabasePhotoStore
 from flywheel.store.photos import PhotoStore
+from scanhd.profile import SensorProfile
 
 INSTRUCTION = "check the solder joints up close"
 PARAMETERS = {
@@ -43,3 +47,26 @@ def add_canonical_samples(
             reason="test",
         )
         samples.set_status(session, row, "canonical", actor="test", reason="test")
+
+
+def add_canonical_samples_at(url: str, photos: Sequence[Path], split: str) -> None:
+    """:func:`add_canonical_samples` of ``photos`` into the database at ``url``, with the
+    photos in the database (as replicas on PostgreSQL keep them), under keys ``<split>-<i>``."""
+    engine = make_engine(url)
+    try:
+        with transaction(session_factory(engine)) as session:
+            add_canonical_samples(
+                session,
+                DatabasePhotoStore(),
+                [path.read_bytes() for path in photos],
+                split=split,
+                key_prefix=f"{split}-",
+            )
+    finally:
+        engine.dispose()
+
+
+def another_level(profile: SensorProfile, name: str, value: object) -> object:
+    """A level of parameter ``name`` other than ``value`` (compared as text: an answer's JSON
+    and a typed level both match)."""
+    return next(level for level in profile.spec(name).levels if str(level) != str(value))

@@ -20,7 +20,7 @@ from flywheel.store.models import RetrainJob, ReviewItem, Sample
 from scanhd.profile import SensorProfile
 from tests.app.review_page.conftest import queue_saturated_scan, review_item_of
 from tests.app.service.conftest import Artifact, Service, register, role_keys, running
-from tests.canonical import add_canonical_samples
+from tests.canonical import add_canonical_samples, another_level
 
 SVG = "{http://www.w3.org/2000/svg}"
 CHARTS = ("queue", "verdicts", "alarms", "models", "retrains")
@@ -70,11 +70,6 @@ def add_holdout_samples(service: Service, photos: list[Path], count: int) -> Non
             split="holdout",
             key_prefix="held-",
         )
-
-
-def another_level(profile: SensorProfile, name: str, value: Any) -> Any:
-    (spec,) = (spec for spec in profile.parameters if spec.name == name)
-    return next(level for level in spec.levels if str(level) != str(value))
 
 
 def test_the_figures_and_charts_follow_verdicts_and_a_retrain(

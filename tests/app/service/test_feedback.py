@@ -6,14 +6,11 @@ from flywheel.store.models import Feedback, Sample, SampleEvent
 from scanhd.profile import SensorProfile
 from tests.app.service.conftest import Service
 from tests.app.service.errors import assert_error
+from tests.canonical import another_level
 
 
 def advice_of(recommendation: dict[str, Any]) -> dict[str, Any]:
     return {name: choice["value"] for name, choice in recommendation["parameters"].items()}
-
-
-def another_level(profile: SensorProfile, name: str, value: object) -> object:
-    return next(level for level in profile.spec(name).levels if level != value)
 
 
 @pytest.fixture

@@ -20,8 +20,7 @@ from typing import Any
 import httpx
 import pytest
 
-from flywheel.store.database import make_engine, session_factory, transaction, upgrade
-from flywheel.store.photo_database import DatabasePhotoStore
+from flywheel.store.database import upgrade
 from scanhd.profile import SensorProfile
 from tests import canonical
 from tests.app.service.conftest import Artifact, register, role_keys
@@ -111,23 +110,6 @@ def replicas(database: str, tmp_path: Path) -> Iterator[tuple[Replica, Replica]]
         yield Replica(a, keys), Replica(b, keys)
 
 
-def add_canonical_samples(url: str, photos: list[Path], split: str) -> None:
-    """Canonical samples of ``photos``, one key each: held-out ones score a retrain's candidate
-    beside its parent, training ones give a full retrain its work."""
-    engine = make_engine(url)
-    try:
-        with transaction(session_factory(engine)) as session:
-            canonical.add_canonical_samples(
-                session,
-                DatabasePhotoStore(),
-                [path.read_bytes() for path in photos],
-                split=split,
-                key_prefix=f"{split}-",
-            )
-    finally:
-        engine.dispose()
-
-
 def queue_saturated_scan(replica: Replica, photo: bytes) -> dict[str, Any]:
     """Recommend, report the scan saturated (which queues it); -> the open review item."""
     answer = replica.recommend(photo)
@@ -147,11 +129,6 @@ def queue_saturated_scan(replica: Replica, photo: bytes) -> dict[str, Any]:
     queue = replica.client.get("/v1/review/queue", headers=replica.headers("reviewer")).json()
     [item] = [entry for entry in queue["data"] if (entry["sample"] or {}).get("id") == sample_id]
     return dict(item)
-
-
-def another_level(profile: SensorProfile, name: str, value: object) -> object:
-    (spec,) = (spec for spec in profile.parameters if spec.name == name)
-    return next(level for level in spec.levels if str(level) != str(value))
 
 
 def wait_until(condition: Any, within_s: float, what: str) -> float:
@@ -198,7 +175,7 @@ def test_a_verdict_on_one_replica_is_learned_by_the_worker_and_served_by_both(
     tmp_path: Path,
 ) -> None:
     a, b = replicas
-    add_canonical_samples(database, world_photos[4:6], "holdout")
+    canonical.add_canonical_samples_at(database, world_photos[4:6], "holdout")
     item = queue_saturated_scan(a, world_photos[0].read_bytes())
     before = a.model_version()
     worker = start_worker(database, tmp_path / "worker-data", tmp_path / "worker.log", **FLYWHEEL)
@@ -206,7 +183,7 @@ def test_a_verdict_on_one_replica_is_learned_by_the_worker_and_served_by_both(
         claimed = b.client.post(f"/v1/review/{item['id']}/claim", headers=b.headers("reviewer"))
         assert claimed.status_code == 200, claimed.text
         parameters = dict(item["sample"]["parameters"])
-        parameters["exposure_time"] = another_level(
+        parameters["exposure_time"] = canonical.another_level(
             profile, "exposure_time", parameters["exposure_time"]
         )
         verdict = b.client.post(
@@ -241,11 +218,13 @@ def test_a_worker_killed_mid_retrain_leaves_both_replicas_serving_and_the_next_r
     tmp_path: Path,
 ) -> None:
     a, b = replicas
-    add_canonical_samples(database, world_photos[4:6], "holdout")
+    canonical.add_canonical_samples_at(database, world_photos[4:6], "holdout")
     # Enough training samples that the full retrain is still embedding them when it is killed.
     manifest = (small_world / "manifest.jsonl").read_text(encoding="utf-8").splitlines()
     photos = [small_world / json.loads(line)["image"] for line in manifest]
-    add_canonical_samples(database, photos[len(world_photos) : len(world_photos) + 200], "train")
+    canonical.add_canonical_samples_at(
+        database, photos[len(world_photos) : len(world_photos) + 200], "train"
+    )
     active = a.model_version()
     cells = Cells([a, b], world_photos[2].read_bytes())
     traffic = threading.Thread(target=cells.run, name="cells", daemon=True)
