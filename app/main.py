@@ -12,6 +12,8 @@ from fastapi.concurrency import run_in_threadpool
 from starlette.types import ASGIApp
 from threadpoolctl import threadpool_limits
 
+from app.api import feedback, models, ops, recommend, recommendations, review, samples
+from app.api.review_groups import router as review_groups_router
 from app.cors import PhotoCORSMiddleware
 from app.errors import install_error_handlers
 from app.limits import BodyLimitMiddleware
@@ -21,14 +23,13 @@ from app.openapi import profile_document
 from app.process_state import build_process_state
 from app.recommending import Recommending
 from app.registry import ModelRegistry
-from app.routers import docs, feedback, models, ops, recommend, recommendations, review, samples
-from app.routers.review_groups import router as review_groups_router
-from app.routers.review_page import router as review_page_router
-from app.routers.review_stats import router as review_stats_router
 from app.security_headers import SecurityHeadersMiddleware
 from app.settings import Settings, get_settings
 from app.state import ServiceState
 from app.storable import storable_request
+from app.web import docs
+from app.web.review_page import router as review_page_router
+from app.web.review_stats import router as review_stats_router
 from flywheel.review.refiner import KnowledgeRefiner
 from flywheel.review.store_checks import StoreChecker
 from scanhd.allocator import return_large_blocks
@@ -122,7 +123,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description=DESCRIPTION,
         lifespan=lifespan,
         dependencies=[Depends(storable_request)],
-        docs_url=None,  # served by app.routers.docs from the installed package, not a CDN
+        docs_url=None,  # served by app.web.docs from the installed package, not a CDN
         redoc_url=None,
     )
     install_error_handlers(app)

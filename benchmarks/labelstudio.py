@@ -76,7 +76,7 @@ def fill_store(url: str, data_dir: Path) -> None:
 COMMAND = """
 import json, sys, time
 started = time.perf_counter()
-from app.cli import main
+from app.cli.main import main
 loaded, cpu = time.perf_counter(), time.process_time()
 status = main(sys.argv[1:])
 ran, cpu = time.perf_counter() - loaded, time.process_time() - cpu

@@ -55,7 +55,7 @@ def main() -> None:
             "SCANHD_DATABASE_URL": sqlite_url(root / "scanhd.db"),
             "SCANHD_DATA_DIR": str(root),
         }
-        scanhd = [sys.executable, "-m", "app.cli"]
+        scanhd = [sys.executable, "-m", "app.cli.main"]
         subprocess.run([*scanhd, "db", "upgrade"], env=environment, capture_output=True, check=True)
         for name, arguments in (
             ("scanhd --help", ["--help"]),

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from app.cli import main
+from app.cli.main import main
 from scanhd.baselines import BASELINES, candidates
 from scanhd.evaluation import SPLITS
 from scanhd.evaluation.methods import METHODS
@@ -86,7 +86,7 @@ def test_evaluation_is_repeatable(
         "--quiet",
     ]
     # A fresh process, as a user runs it; this one has run the service tests before.
-    command = f"from app.cli import main; raise SystemExit(main({arguments!r}))"
+    command = f"from app.cli.main import main; raise SystemExit(main({arguments!r}))"
     assert subprocess.run([sys.executable, "-c", command], check=False).returncode == 0
     # Every fit in that one process instead of two workers: the same figures.
     first = json.loads((quick_report / "report.json").read_text())

@@ -11,7 +11,7 @@ from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
 from app.bootstrap import prepare
-from app.cli import main
+from app.cli.main import main
 from app.main import create_app
 from app.settings import Settings
 from flywheel.store import versions

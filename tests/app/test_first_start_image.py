@@ -18,7 +18,7 @@ import pytest
 from sqlalchemy import func, select
 
 from app.bootstrap import bake, prepare
-from app.cli import main
+from app.cli.main import main
 from app.photo_storage import build_photo_store
 from app.settings import Settings
 from flywheel.errors import AuthenticationError
@@ -171,7 +171,12 @@ def test_serve_on_a_data_directory_it_cannot_write_stops_with_one_line() -> None
         }
         env.pop("SCANHD_DATABASE_URL", None)
         result = subprocess.run(
-            [sys.executable, "-c", "from app.cli import main; raise SystemExit(main())", "serve"],
+            [
+                sys.executable,
+                "-c",
+                "from app.cli.main import main; raise SystemExit(main())",
+                "serve",
+            ],
             cwd=REPOSITORY,
             env=env,
             preexec_fn=preexec,

@@ -27,15 +27,15 @@ from selenium.webdriver.remote.webdriver import WebDriver
 from selenium.webdriver.support.ui import WebDriverWait
 from sqlalchemy import select
 
-from app.cli import main
+from app.cli.main import main
 from app.main import create_app
 from app.settings import Settings
 from flywheel.store.database import make_engine, session_factory, sqlite_url, upgrade
 from flywheel.store.models import Sample, Verdict
-from tests.app.review_page.conftest import browser, queue_saturated_scan
 from tests.app.service.conftest import Artifact, register, role_keys
 from tests.app.service.conftest import model as model
 from tests.app.service.conftest import world_photos as world_photos
+from tests.app.web.conftest import browser, queue_saturated_scan
 from tests.label_studio import LabelStudio, label_studio_program, running_label_studio
 
 browser = browser

@@ -67,7 +67,7 @@ def serving(
     environment.pop("PROMETHEUS_MULTIPROC_DIR", None)
     with log_path.open("wb") as log:
         process = subprocess.Popen(
-            [sys.executable, "-m", "app.cli", "serve", "--quiet"],
+            [sys.executable, "-m", "app.cli.main", "serve", "--quiet"],
             env=environment,
             stdout=log,
             stderr=subprocess.STDOUT,

@@ -5,7 +5,7 @@ from typing import Any
 
 import pytest
 
-from app.cli import main
+from app.cli.main import main
 from flywheel.store.database import make_engine, session_factory, transaction
 from flywheel.store.keys import authenticate, create_key
 from flywheel.store.models import Feedback, Sample

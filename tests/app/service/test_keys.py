@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy import select
 
-from app.cli import EXIT_BROKEN_PIPE, main
+from app.cli.main import EXIT_BROKEN_PIPE, main
 from flywheel.errors import AuthenticationError
 from flywheel.store.database import (
     UPGRADE_HINT,
@@ -143,7 +143,7 @@ class Piped:
 def scanhd_piped(arguments: list[str], reader: str, tmp_path: Path, *, unbuffered: bool) -> Piped:
     """``scanhd ARGUMENTS | READER`` through bash, on the database of the environment."""
     stderr = tmp_path / "scanhd.err"
-    scanhd = shlex.join([sys.executable, "-m", "app.cli", *arguments])
+    scanhd = shlex.join([sys.executable, "-m", "app.cli.main", *arguments])
     script = f"{scanhd} 2>{shlex.quote(str(stderr))} | {reader}; exit ${{PIPESTATUS[0]}}"
     environment = {**os.environ, "PYTHONUNBUFFERED": "1" if unbuffered else ""}
     run = subprocess.run(

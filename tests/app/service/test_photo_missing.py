@@ -7,9 +7,9 @@ from __future__ import annotations
 from sqlalchemy import delete
 
 from flywheel.store.models import PhotoChunk, Sample
-from tests.app.review_page.conftest import queue_saturated_scan, review_item_of
 from tests.app.service.conftest import Service
 from tests.app.service.errors import assert_error
+from tests.app.web.conftest import queue_saturated_scan, review_item_of
 
 
 def delete_photo_bytes(service: Service, sha256: str) -> None:

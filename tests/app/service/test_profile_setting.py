@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 from sqlalchemy import select
 
-from app.cli import main
+from app.cli.main import main
 from app.main import create_app
 from app.settings import Settings
 from flywheel.store.database import make_engine, session_factory

@@ -10,9 +10,9 @@ import pytest
 
 from flywheel.review import queue
 from flywheel.store.models import Feedback, RecommendationRecord, Verdict
-from tests.app.review_page.conftest import queue_saturated_scan, review_item_of
 from tests.app.service.conftest import Service
 from tests.app.service.errors import assert_unstorable
+from tests.app.web.conftest import queue_saturated_scan, review_item_of
 
 NUL = "a\x00b"
 VALID_FIELDS = {

@@ -32,7 +32,7 @@ def start_worker(
     environment.pop("PROMETHEUS_MULTIPROC_DIR", None)
     with log_path.open("ab") as log:
         process = subprocess.Popen(
-            [sys.executable, "-m", "app.cli", "worker"],
+            [sys.executable, "-m", "app.cli.main", "worker"],
             cwd=ROOT,
             env=environment,
             stdout=log,

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.cli import main
+from app.cli.main import main
 from flywheel.review.store_checks import StoreChecker
 from tests.flywheel.labelstudio.conftest import Queue, annotated, choice, snapshot
 

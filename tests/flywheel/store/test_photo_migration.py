@@ -86,7 +86,7 @@ def test_bytes_that_do_not_match_their_sha256_are_not_moved_and_nothing_is_remov
 
 
 def migrate_command(to: str) -> list[str]:
-    return [sys.executable, "-m", "app.cli", "photos", "migrate", "--to", to, "--quiet"]
+    return [sys.executable, "-m", "app.cli.main", "photos", "migrate", "--to", to, "--quiet"]
 
 
 def service_environment(url: str, data_dir: Path) -> dict[str, str]:

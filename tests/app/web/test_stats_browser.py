@@ -7,8 +7,8 @@ import pytest
 from selenium.webdriver.common.by import By
 from selenium.webdriver.remote.webdriver import WebDriver
 
-from tests.app.review_page.conftest import LiveServer
-from tests.app.review_page.test_browser import follow, policy_violations, sign_in
+from tests.app.web.conftest import LiveServer
+from tests.app.web.test_browser import follow, policy_violations, sign_in
 
 pytestmark = pytest.mark.slow
 

@@ -9,9 +9,9 @@ import re
 from sqlalchemy import select
 
 from flywheel.store.models import Sample, Verdict
-from tests.app.review_page.test_pages import sign_in
 from tests.app.service.conftest import Service
 from tests.app.service.test_review_groups import item_statuses, queue_key
+from tests.app.web.test_pages import sign_in
 
 
 def queue_rows(page: str) -> list[str]:

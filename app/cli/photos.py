@@ -6,8 +6,8 @@ import argparse
 import sys
 from typing import Any
 
+from app.cli.service import CommandError, command_settings, database_sessions
 from app.photo_storage import PhotoBackend, photo_backend, photo_store_of
-from app.service_cli import CommandError, command_settings, database_sessions
 from flywheel.store.photo_migration import migrate_photos
 
 BACKENDS: tuple[PhotoBackend, ...] = ("database", "directory")

@@ -12,7 +12,7 @@ from swagger_ui_bundle import swagger_ui_path
 from app.security_headers import DOCS_PATH
 from flywheel.errors import NotFoundError
 
-STATIC = Path(__file__).resolve().parent.parent / "static"
+STATIC = Path(__file__).resolve().parent / "static"
 SWAGGER_UI = Path(str(swagger_ui_path))
 ASSETS = {
     "swagger-ui-bundle.js": SWAGGER_UI / "swagger-ui-bundle.js",

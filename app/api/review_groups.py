@@ -9,11 +9,11 @@ from fastapi import APIRouter, Query
 from fastapi.concurrency import run_in_threadpool
 from sqlalchemy.orm import Session
 
+from app.api.review import verdict_input
 from app.deps import ReviewerCaller, SessionDep, StateDep
+from app.error_responses import errors
+from app.public import review_item_public, verdict_public
 from app.reviewing import accepting, deciding_group, item_rows
-from app.routers.public import review_item_public, verdict_public
-from app.routers.responses import errors
-from app.routers.review import verdict_input
 from app.schemas import (
     MAX_OFFSET,
     BulkAcceptCreate,

@@ -8,8 +8,8 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.deps import CellCaller, StateDep
-from app.routers.public import feedback_public
-from app.routers.responses import errors
+from app.error_responses import errors
+from app.public import feedback_public
 from app.schemas import FeedbackCreate, FeedbackPublic
 from app.state import ServiceState
 from flywheel.intake import intake_feedback

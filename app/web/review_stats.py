@@ -11,9 +11,9 @@ from fastapi import APIRouter, Request
 from fastapi.responses import Response
 
 from app.deps import ReviewerCaller, SessionDep, StateDep
-from app.routers.responses import errors
-from app.routers.review_page import PageCaller, PageRoute, page
-from app.stats_view import stats_figures
+from app.error_responses import errors
+from app.web.review_page import PageCaller, PageRoute, page
+from app.web.stats_view import stats_figures
 from flywheel.store.stats import FlywheelStats, flywheel_stats
 
 api = APIRouter(prefix="/v1/review", tags=["review"])

@@ -5,8 +5,8 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from app.deps import ReaderCaller, SessionDep
-from app.routers.public import recommendation_detail
-from app.routers.responses import errors
+from app.error_responses import errors
+from app.public import recommendation_detail
 from app.schemas import RecommendationDetail
 from flywheel.store.records import get_recommendation
 

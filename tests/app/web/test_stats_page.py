@@ -18,8 +18,8 @@ from flywheel.retraining import Retrainer
 from flywheel.store.database import transaction
 from flywheel.store.models import RetrainJob, ReviewItem, Sample
 from scanhd.profile import SensorProfile
-from tests.app.review_page.conftest import queue_saturated_scan, review_item_of
 from tests.app.service.conftest import Artifact, Service, register, role_keys, running
+from tests.app.web.conftest import queue_saturated_scan, review_item_of
 from tests.canonical import add_canonical_samples, another_level
 
 SVG = "{http://www.w3.org/2000/svg}"

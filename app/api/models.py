@@ -10,8 +10,8 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.deps import AdminCaller, ReaderCaller, SessionDep, StateDep
-from app.routers.public import model_version_public, retrain_job_public
-from app.routers.responses import errors
+from app.error_responses import errors
+from app.public import model_version_public, retrain_job_public
 from app.schemas import (
     ModelsPublic,
     ModelVersionPublic,

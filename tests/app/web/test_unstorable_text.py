@@ -7,12 +7,12 @@ from typing import Any
 
 import pytest
 
-from app.review_session import COOKIE
+from app.web.review_session import COOKIE
 from flywheel.review import queue
 from flywheel.store.models import Verdict
-from tests.app.review_page.conftest import queue_saturated_scan, review_item_of
 from tests.app.service.conftest import Service
 from tests.app.service.errors import assert_unstorable
+from tests.app.web.conftest import queue_saturated_scan, review_item_of
 
 NUL = "a\x00b"
 

@@ -9,9 +9,9 @@ from fastapi.responses import Response
 from sqlalchemy import func, select
 
 from app.deps import PhotoReader, ReviewerCaller, SessionDep, StateDep
+from app.error_responses import errors
 from app.photo_response import photo_response
-from app.routers.public import sample_detail, sample_public
-from app.routers.responses import errors
+from app.public import sample_detail, sample_public
 from app.schemas import MAX_OFFSET, SampleDetail, SamplesPublic
 from flywheel.store import samples
 from flywheel.store.models import Sample

@@ -21,7 +21,10 @@ from sqlalchemy.orm import Session
 from app.deps import SessionDep, StateDep
 from app.errors import status_of
 from app.photo_response import photo_response
-from app.review_session import (
+from app.reviewing import accepting, deciding, deciding_group, item_rows
+from app.state import ServiceState
+from app.storable import storable_form
+from app.web.review_session import (
     SignInRequired,
     end_session,
     forget_session,
@@ -30,7 +33,7 @@ from app.review_session import (
     sign_in,
     start_session,
 )
-from app.review_view import (
+from app.web.review_view import (
     PARAMETER_FIELD,
     VIEW_FIELD,
     group_verdict_from_form,
@@ -38,9 +41,6 @@ from app.review_view import (
     item_view,
     verdict_from_form,
 )
-from app.reviewing import accepting, deciding, deciding_group, item_rows
-from app.state import ServiceState
-from app.storable import storable_form
 from flywheel.errors import AuthenticationError, PermissionDeniedError
 from flywheel.review import groups, queue
 from flywheel.review.verdicts import CRITERIA
@@ -49,7 +49,7 @@ from flywheel.store.keys import Caller
 from flywheel.store.models import ReviewItem, Sample, Verdict
 from scanhd.errors import ScanHDError
 
-PACKAGE = Path(__file__).resolve().parent.parent
+PACKAGE = Path(__file__).resolve().parent
 templates = Jinja2Templates(directory=PACKAGE / "templates")
 templates.env.globals.update(
     criteria=CRITERIA, parameter_field=PARAMETER_FIELD, view_field=VIEW_FIELD

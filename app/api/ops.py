@@ -9,9 +9,9 @@ from sqlalchemy import func, select, text
 from sqlalchemy.exc import SQLAlchemyError
 
 from app.deps import StateDep
+from app.error_responses import errors
 from app.errors import error_body
 from app.observability import METRICS_CONTENT_TYPE, render_metrics
-from app.routers.responses import errors
 from app.schemas import Health, Readiness
 from app.state import ServiceState
 from flywheel.store.models import ReviewItem

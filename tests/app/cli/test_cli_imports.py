@@ -11,7 +11,7 @@ from pathlib import Path
 HEAVY = ("torch", "sentence_transformers", "open_clip", "sklearn", "matplotlib")
 PROGRAM = """
 import json, sys
-from app.cli import main
+from app.cli.main import main
 statuses = []
 for argv in json.loads(sys.argv[1]):
     try:

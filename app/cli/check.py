@@ -10,7 +10,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from app.service_cli import command_settings
+from app.cli.service import command_settings
 from flywheel.checks import CheckerConfig, check_dataset, format_summary, write_report
 from flywheel.synth.world import default_world
 from scanhd.encoders import build_encoder

@@ -8,7 +8,7 @@ from datetime import datetime
 
 from markupsafe import Markup
 
-from app.charts import Series, bar_chart, line_chart
+from app.web.charts import Series, bar_chart, line_chart
 from flywheel.review.verdicts import DECISIONS
 from flywheel.store.stats import FlywheelStats
 

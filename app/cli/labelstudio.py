@@ -7,8 +7,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from app.cli.service import CommandError, _session, command_settings, database_sessions
 from app.photo_storage import build_photo_store
-from app.service_cli import CommandError, _session, command_settings, database_sessions
 from flywheel.labelstudio.annotations import import_annotations, plan_import
 from flywheel.labelstudio.config import labelling_config
 from flywheel.labelstudio.tasks import PhotoLinks, export_tasks

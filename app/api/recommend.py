@@ -15,12 +15,12 @@ from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException
 
 from app.deps import CellCaller, StateDep
+from app.error_responses import errors
 from app.errors import InvalidRequestError, UnsupportedMediaTypeError
 from app.observability import RECOMMENDATIONS
 from app.openapi import ANSWER_EXAMPLE_REFERENCE
+from app.public import recommendation_public
 from app.recommending import RecommendInput
-from app.routers.public import recommendation_public
-from app.routers.responses import errors
 from app.schemas import RecommendationPublic, RecommendFields, RecommendJSON
 
 router = APIRouter(prefix="/v1/recommend", tags=["recommend"])

@@ -21,11 +21,11 @@ from typing import Literal, get_args, get_origin, get_type_hints
 
 from PIL import Image
 
-from app.check_cli import add_check_command
-from app.flywheel_cli import add_flywheel_commands
-from app.labelstudio_cli import add_labelstudio_commands
-from app.photos_cli import add_photos_commands
-from app.service_cli import add_service_commands
+from app.cli.check import add_check_command
+from app.cli.flywheel import add_flywheel_commands
+from app.cli.labelstudio import add_labelstudio_commands
+from app.cli.photos import add_photos_commands
+from app.cli.service import add_service_commands
 from flywheel.models import train_model
 from flywheel.synth.world import default_world, generate_world
 from scanhd import artifact

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from app.cli import main
+from app.cli.main import main
 from scanhd import artifact
 from tests.tiny_clip import save_tiny_clip_weights, tiny_clip_config
 

@@ -9,9 +9,9 @@ from fastapi.concurrency import run_in_threadpool
 from sqlalchemy.orm import Session
 
 from app.deps import ReviewerCaller, SessionDep, StateDep
+from app.error_responses import errors
+from app.public import review_item_public, verdict_public
 from app.reviewing import deciding, item_rows
-from app.routers.public import review_item_public, verdict_public
-from app.routers.responses import errors
 from app.schemas import (
     MAX_OFFSET,
     ReviewItemPublic,

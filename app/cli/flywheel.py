@@ -12,8 +12,8 @@ from typing import Any
 
 from sqlalchemy import select
 
+from app.cli.service import CommandError, command_settings, database_sessions
 from app.photo_storage import build_photo_store
-from app.service_cli import CommandError, command_settings, database_sessions
 from flywheel.importing import import_dataset
 from flywheel.knowledge import OBJECTS_BY_ID
 from flywheel.retraining import Retrainer

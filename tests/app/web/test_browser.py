@@ -11,7 +11,7 @@ from selenium.webdriver.support.select import Select
 from selenium.webdriver.support.ui import WebDriverWait
 
 from scanhd.profile import SensorProfile
-from tests.app.review_page.conftest import LiveServer, review_item_of
+from tests.app.web.conftest import LiveServer, review_item_of
 
 pytestmark = pytest.mark.slow
 

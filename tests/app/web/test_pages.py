@@ -9,15 +9,15 @@ from typing import Any
 import pytest
 from sqlalchemy import select, update
 
-from app.review_session import COOKIE
+from app.web.review_session import COOKIE
 from flywheel.review import queue
 from flywheel.store import keys
 from flywheel.store.database import transaction
 from flywheel.store.models import ReviewSession, utc_now
 from flywheel.store.review_sessions import open_session
 from scanhd.profile import SensorProfile
-from tests.app.review_page.conftest import queue_saturated_scan, review_item_of
 from tests.app.service.conftest import Service
+from tests.app.web.conftest import queue_saturated_scan, review_item_of
 
 
 def sign_in(service: Service, name: str = "reviewer", base: str = "") -> Any:

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from app.cli import main
+from app.cli.main import main
 from scanhd import artifact
 from scanhd.hyperparameters import Hyperparameters
 from scanhd.profile import load_profile

@@ -1,0 +1,1 @@
+"""The ``scanhd`` command line, one module per command group; :mod:`app.cli.main` is the entry point."""
