@@ -7,26 +7,21 @@ timings go into the ``Server-Timing`` header and the benchmark's breakdown.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.registry import LoadedModel, ModelRegistry
-from flywheel.review.live import PENDING
+from app.registry import ModelRegistry
 from flywheel.store.keys import Caller
 from flywheel.store.models import RecommendationRecord
 from flywheel.store.photos import PhotoStore
 from flywheel.store.records import find_recommendation_by_idempotency, idempotency_key
-from scanhd.encoders.base import Encoder, FloatArray
+from flywheel.store.vocabulary import Triage
+from scanhd.encoders.base import Encoder
 from scanhd.images import decode_image
-from scanhd.recommender import Recommendation
+from scanhd.serving import Inference
 from scanhd.validation import check_instruction
-
-TEXT_PROJECTION_CACHE_SIZE = 256
-"""Instruction projections kept per worker for the serving version (40 KB each at D = 10,000)."""
 
 
 @dataclass(frozen=True)
@@ -79,10 +74,7 @@ class Recommending:
         self._photos = photos
         self._max_image_bytes = max_image_bytes
         self._max_image_pixels = max_image_pixels
-        self.embed_text: Callable[[str], FloatArray] = lru_cache(maxsize=text_cache_size)(
-            self._embed_text
-        )
-        self._text_projections: tuple[str, Callable[[str], FloatArray]] | None = None
+        self._inference = Inference(encoder, text_cache_size=text_cache_size)
 
     def recommend(self, request: RecommendInput, caller: Caller) -> Answer:
         """Answer (or replay) one request; bad input raises before anything is stored."""
@@ -103,10 +95,12 @@ class Recommending:
         )
         mark = timings.measure("decode", started)
         image_embedding = self._encoder.encode_images([image])
-        self.embed_text(instruction)  # MiniLM on a new instruction; cached after
+        self._inference.embed_instructions([instruction])  # MiniLM on a new one; cached after
         mark = timings.measure("encode", mark)
         model = self._registry.current
-        recommendation = self._infer(model, image_embedding, instruction)
+        recommendation = self._inference.recommend(
+            model.recommender, image_embedding, [instruction]
+        )[0]
         mark = timings.measure("inference", mark)
         output = recommendation.to_json(model.version)
         record = RecommendationRecord(
@@ -119,7 +113,7 @@ class Recommending:
             review_recommended=recommendation.review_recommended,
             review_uncertainty=recommendation.uncertainty,
             # Whether it becomes a review item is decided off the request (flywheel.review.live).
-            review_triage=PENDING if recommendation.review_recommended else None,
+            review_triage=Triage.PENDING if recommendation.review_recommended else None,
             latency_ms=0.0,
         )
         # Bad uploads failed above, so only a decoded photo is ever written; a file left by a
@@ -138,32 +132,3 @@ class Recommending:
             return Answer(earlier, timings, replayed=True)
         timings.measure("storage", mark)
         return Answer(record, timings, replayed=False)
-
-    def _embed_text(self, instruction: str) -> FloatArray:
-        embedding = self._encoder.encode_texts([instruction])
-        embedding.setflags(write=False)
-        return embedding
-
-    def _infer(
-        self, model: LoadedModel, image_embedding: FloatArray, instruction: str
-    ) -> Recommendation:
-        """``model.recommender.recommend`` for one pair, with the instruction's projection
-        (a 384 x 10,000 product, the larger half of the inference) cached per model version."""
-        recommender = model.recommender
-        encoder = recommender.encoder_
-        cached = self._text_projections
-        if cached is None or cached[0] != model.version:
-
-            def project(text: str) -> FloatArray:
-                projection = encoder.project_texts(self.embed_text(text))
-                projection.setflags(write=False)
-                return projection
-
-            cached = (model.version, lru_cache(maxsize=TEXT_PROJECTION_CACHE_SIZE)(project))
-            self._text_projections = cached  # a request on another version swaps it back
-        hypervectors = encoder.combine(
-            encoder.project_images(image_embedding), cached[1](instruction)
-        )
-        return recommender.recommend_from_scores(
-            recommender.scores_from_hypervectors(hypervectors)
-        )[0]
