@@ -286,11 +286,10 @@ class Retrainer:
         if candidate.hyperparameters.encoding == "slots" and not data.annotations.readable:
             # Samples without slots, objects or surfaces teach no reader: the memories are
             # retrained on what the parent's readers read.
-            hypervectors = parent.encoder_.transform(data.images, data.texts)
-            candidate.fit_encoded(parent.encoder_, hypervectors, data.targets)
+            candidate.fit_on_encoder_of(parent, data.images, data.texts, data.targets)
         else:
             candidate.fit(data.images, data.texts, data.targets, data.annotations)
-        candidate.review_thresholds_ = parent.review_thresholds_
+        candidate.copy_review_thresholds(parent)
         changes = {"learned": len(data), "unlearned": 0, "needs_full_retrain": 0}
         return candidate, changes, [(sid, "learned", None) for sid in data.ids]
 

@@ -141,6 +141,22 @@ class ScanHDRecommender:
         self._reset_memories()
         return self._train(hypervectors, targets)
 
+    def fit_on_encoder_of(
+        self,
+        parent: ScanHDRecommender,
+        image_embeddings: FloatArray,
+        text_embeddings: FloatArray,
+        targets: IntArray,
+    ) -> ScanHDRecommender:
+        """Reset and train the memories on pairs encoded by ``parent``'s fitted encoder, which
+        this model then shares: ``(n, d_o)``, ``(n, d_t)``, ``(n, P)`` -> self.
+
+        A retrain on samples that teach the slots readers nothing keeps the parent's readers.
+        """
+        return self.fit_encoded(
+            parent.encoder_, parent.encode(image_embeddings, text_embeddings), targets
+        )
+
     def _train(self, hypervectors: FloatArray, targets: IntArray) -> ScanHDRecommender:
         """Single pass, then refinement epochs of every memory."""
         self._learn(hypervectors, targets)
@@ -288,6 +304,13 @@ class ScanHDRecommender:
         ]
         self.review_thresholds_ = np.asarray(thresholds, dtype=np.float32)
         return self.review_thresholds_
+
+    def copy_review_thresholds(self, source: ScanHDRecommender) -> ScanHDRecommender:
+        """Flag answers by the review margins ``(P,)`` that ``source``'s :meth:`calibrate` set
+        on held-out data, for a model trained on what ``source`` saw; -> self."""
+        self._check_fitted()  # a later fit would reset them
+        self.review_thresholds_ = source.review_thresholds_
+        return self
 
     def recommend_from_scores(self, scores: list[FloatArray]) -> list[Recommendation]:
         """Turn per-parameter score blocks into :class:`Recommendation` objects."""

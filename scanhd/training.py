@@ -149,8 +149,11 @@ def train(
         dataset.targets[validation_rows],
         probe.predict(images[validation_rows], texts[validation_rows]),
     )
-    final = config.recommender(profile).fit(images, texts, dataset.targets, annotations)
-    final.review_thresholds_ = thresholds
+    final = (
+        config.recommender(profile)
+        .fit(images, texts, dataset.targets, annotations)
+        .copy_review_thresholds(probe)
+    )
     metrics = {
         "validation": validation,
         "validation_samples": len(validation_rows),

@@ -224,6 +224,35 @@ def test_uncertainty_is_the_largest_shortfall_below_a_threshold(
     assert not answer.review_recommended and answer.uncertainty == 0.0
 
 
+def test_a_model_fitted_on_anothers_encoder_answers_as_its_own_fit_would(
+    fitted: ScanHDRecommender, train_set: Embeddings, test_set: Embeddings
+) -> None:
+    # Same hyperparameters and data: fitting its own encoder would draw the same one.
+    hyperparameters = fitted.hyperparameters
+    own = ScanHDRecommender(fitted.profile, hyperparameters).fit(
+        train_set.images, train_set.texts, train_set.targets
+    )
+    shared = ScanHDRecommender(fitted.profile, hyperparameters).fit_on_encoder_of(
+        fitted, train_set.images, train_set.texts, train_set.targets
+    )
+    assert shared.encoder_ is fitted.encoder_
+    assert shared.recommend(test_set.images, test_set.texts) == own.recommend(
+        test_set.images, test_set.texts
+    )
+
+
+def test_copied_review_thresholds_flag_what_the_source_flags(fitted: ScanHDRecommender) -> None:
+    source = copy.deepcopy(fitted)
+    noisy = make_embeddings(300, seed=5, noise=1.5)  # where the model errs, so margins count
+    source.calibrate(noisy.images, noisy.texts, noisy.targets)
+    retrained = copy.deepcopy(fitted).copy_review_thresholds(source)
+    answers = retrained.recommend(noisy.images, noisy.texts)
+    assert answers == source.recommend(noisy.images, noisy.texts)
+    assert any(answer.review_recommended for answer in answers)
+    with pytest.raises(NotFittedError):
+        ScanHDRecommender(fitted.profile, fitted.hyperparameters).copy_review_thresholds(source)
+
+
 def test_margin_threshold_picks_the_smallest_precise_margin() -> None:
     margins = np.array([0.9, 0.8, 0.7, 0.6, 0.5, 0.4], dtype=np.float32)
     correct = np.array([True, True, True, False, True, False])
