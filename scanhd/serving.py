@@ -69,8 +69,8 @@ class Inference:
         The same as ``recommender.recommend(image_embeddings, text_embeddings)`` with the
         instructions' embeddings, except that each instruction is projected on its own (the
         answers to one pair are exactly that call's). The projections are kept per fitted
-        encoder of ``recommender``, so another model, or this one refitted, never reads the
-        projections of the one before.
+        encoder of ``recommender`` (they depend on nothing else), so a model with another
+        encoder, this one refitted included, never reads the projections of the one before.
         """
         encoder = recommender.encoder_
         projections = self._projections
