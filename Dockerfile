@@ -31,13 +31,19 @@ RUN pip install --no-deps --index-url "${TORCH_INDEX_URL}" "torch==${TORCH_VERSI
     && if [ "${ENCODER}" = clip ]; then pip install --no-deps --index-url "${TORCH_INDEX_URL}" \
         "torchvision==${TORCHVISION_VERSION}"; fi
 WORKDIR /src
+# Every other package from the lock, with its hash (requirements/, made by `make lock`; torch
+# and torchvision are left out of it, taken above from the CPU index); then the project itself,
+# built with the lock's setuptools.
+COPY requirements/service.lock requirements/service-clip.lock requirements/
+RUN lock=requirements/service.lock; if [ "${ENCODER}" = clip ]; then lock=requirements/service-clip.lock; fi \
+    && pip install --require-hashes -r "$lock"
 COPY pyproject.toml README.md ./
 COPY scanhd scanhd
 COPY flywheel flywheel
 COPY app app
 COPY migrations migrations
 COPY benchmarks benchmarks
-RUN if [ "${ENCODER}" = clip ]; then pip install ".[clip]"; else pip install .; fi
+RUN pip install --no-deps --no-build-isolation . && pip check
 COPY docker/check_cpu_build.py /usr/local/bin/check_cpu_build.py
 # After the project's own install, so that a dependency that pulled a CUDA build fails too.
 RUN python /usr/local/bin/check_cpu_build.py

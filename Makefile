@@ -6,17 +6,24 @@ SCANHD := $(VENV)/bin/scanhd
 export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
 
-.PHONY: install label-studio test test-fast lint serve train evaluate bench chaos smoke-test clean
+.PHONY: install lock label-studio test test-fast lint serve train evaluate bench chaos smoke-test clean
 
-$(VENV)/.installed: pyproject.toml constraints.txt tests/labelstudio-requirements.txt
+# Every package at the lock's version and hash (requirements/dev.lock), then the project itself,
+# editable, built with the lock's setuptools. --no-deps: the lock is the whole resolution, made
+# without label-studio-sdk's opencv pin (requirements/labelstudio-excludes.txt), which pip would
+# add back.
+$(VENV)/.installed: pyproject.toml requirements/dev.lock
 	python3 -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -c constraints.txt -e '.[dev,clip]'
-	$(PY) -m pip install --quiet -r tests/labelstudio-requirements.txt
-	$(PY) -m pip install --quiet --no-deps label-studio-sdk==2.1.2
+	$(PY) -m pip install --quiet --require-hashes --no-deps -r requirements/dev.lock
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $@
 
 install: $(VENV)/.installed
+
+# Makes requirements/*.lock again from pyproject.toml and constraints.txt, keeping the pins that
+# still fit (UPGRADE=1 make lock: the newest of everything); see requirements/lock.
+lock: install
+	UV=$(VENV)/bin/uv PIP=$(VENV)/bin/pip requirements/lock
 
 # A real Label Studio server for the interop test, in a venv of its own.
 $(LABEL_STUDIO_VENV)/.installed: tests/label-studio-server-requirements.txt

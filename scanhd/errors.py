@@ -96,3 +96,18 @@ class EncoderUnavailableError(ScanHDError):
     """An encoder's weights or package are not available on this machine."""
 
     code = "encoder_unavailable"
+
+
+class MissingExtraError(ScanHDError):
+    """A command needs an optional extra of the package (``pip install 'scanhd[eval]'``) that is
+    not installed."""
+
+    code = "missing_extra"
+
+    def __init__(self, command: str, extra: str, module: str) -> None:
+        super().__init__(
+            f"{command} needs the {extra} extra ({module} is not installed): "
+            f"pip install 'scanhd[{extra}]'"
+        )
+        self.extra = extra
+        self.module = module

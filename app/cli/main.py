@@ -33,7 +33,7 @@ from scanhd.dataset import parse_record, read_dataset
 from scanhd.encoders import build_encoder
 from scanhd.encoders.base import Encoder
 from scanhd.encoders.cache import EmbeddingCache
-from scanhd.errors import DatasetError, ScanHDError
+from scanhd.errors import DatasetError, MissingExtraError, ScanHDError
 from scanhd.images import read_image
 from scanhd.profile import DEFAULT_PROFILE, load_profile
 from scanhd.training import TrainingConfig, annotate_dataset, embed_dataset
@@ -43,6 +43,8 @@ DEFAULT_DATA_DIR = "var"
 EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE
 """What a shell reports for a program ended by SIGPIPE, the status of ``yes | head -1``'s
 ``yes``; Python ignores SIGPIPE and raises BrokenPipeError instead."""
+EVAL_EXTRA_MODULES = frozenset({"matplotlib", "torchhd"})
+"""What the eval extra installs for ``evaluate`` (the report's figures, the HDC peer baseline)."""
 QUICK_TRAINING = TrainingConfig(dim=2048, epochs=5)
 QUICK_FRACTIONS = (0.5, 1.0)
 """``evaluate --quick``: a small D and a short learning curve."""
@@ -199,9 +201,15 @@ def _train(arguments: argparse.Namespace) -> None:
 
 def _evaluate(arguments: argparse.Namespace) -> None:
     # Imported here only: the baselines load torch and the report matplotlib, which no other
-    # command needs (they start seconds sooner).
-    from scanhd.baselines import Features
-    from scanhd.evaluation import EvaluationConfig, build_report, evaluate, write_report
+    # command needs (they start seconds sooner), and which only the eval extra installs.
+    try:
+        from scanhd.baselines import Features
+        from scanhd.evaluation import EvaluationConfig, build_report, evaluate, write_report
+    except ModuleNotFoundError as error:
+        top = (error.name or "").partition(".")[0]
+        if top not in EVAL_EXTRA_MODULES:
+            raise
+        raise MissingExtraError("evaluate", "eval", top) from error
 
     if arguments.seeds < 1:
         raise DatasetError("--seeds", "must be at least 1")

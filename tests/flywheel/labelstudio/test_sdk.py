@@ -1,7 +1,8 @@
 """The exported config and tasks, and the imported annotations, checked by Label Studio's SDK.
 
-``label-studio-sdk`` pins numpy below 2.3 (through opencv), so it is not a dev dependency; these
-tests run where it is installed (``pip install label-studio-sdk``) and are skipped elsewhere.
+``label-studio-sdk`` is the ``labelstudio`` dependency group, in the development lock without
+its opencv pin (which would hold numpy below 2.3); these tests run where it is installed
+(``make install``) and are skipped elsewhere.
 """
 
 from __future__ import annotations
