@@ -6,15 +6,20 @@ flagged for review as often as the default model flags them, and every photo is 
 service. The same client, with the same bodies, loads a bare FastAPI endpoint taking the same
 upload (:mod:`benchmarks.floor`) on the same number of workers, phase for phase, so both meet
 the same machine; the service's throughput is printed as a share of the floor's.
+
+``make bench`` runs it inside :mod:`benchmarks.service`; ``python -m benchmarks.cell_path``
+runs it alone, on a service of its own started as that one is.
 """
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from collections import Counter
 from collections.abc import Iterator, Sequence
@@ -25,7 +30,15 @@ from typing import Any
 import httpx
 
 from benchmarks.figures import at_least, at_most, percentiles_ms, row, section
-from benchmarks.serving import HOST, listening_pids
+from benchmarks.serving import (
+    HOST,
+    WORKERS,
+    free_port,
+    link_shared_data,
+    listening_pids,
+    running_server,
+)
+from flywheel.synth.world import default_world
 
 CONCURRENCIES = (1, 8, 32)
 PAIRS = 64
@@ -227,3 +240,33 @@ def report(phases: dict[str, dict[int, Phase]], workers: int) -> None:
     for stage in STAGES:
         mean = single.stages_ms.get(stage, 0.0) / max(1, single.answered)
         row(f"concurrency 1: {stage} (Server-Timing)", mean, "ms")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument(
+        "--data-dir", type=Path, default=Path("var"), help="the world and embeddings to reuse"
+    )
+    parser.add_argument(
+        "--phase-seconds", type=float, default=20.0, help="length of each speed phase"
+    )
+    arguments = parser.parse_args()
+    source = arguments.data_dir
+    with tempfile.TemporaryDirectory(prefix="scanhd-bench-") as temporary:
+        service_dir = Path(temporary)
+        link_shared_data(source, service_dir)
+        with running_server(service_dir) as server:
+            bench_cell_path(
+                server.url,
+                server.port,
+                server.cell_key,
+                free_port(),
+                WORKERS,
+                default_world(source),
+                service_dir,
+                arguments.phase_seconds,
+            )
+
+
+if __name__ == "__main__":
+    main()

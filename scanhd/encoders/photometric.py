@@ -221,7 +221,11 @@ def _downscale(image: Image.Image) -> F64:
         image = image.reduce(factor)
     if image.size != (WIDTH, HEIGHT):
         image = image.resize((WIDTH, HEIGHT), Image.Resampling.BOX)
-    return np.ascontiguousarray(np.asarray(image, dtype=np.float64).transpose(2, 0, 1)) / 255.0
+    # One pass from the bytes to contiguous float64 planes: the same quotients as converting,
+    # transposing and dividing one after the other.
+    planes = np.empty((3, HEIGHT, WIDTH), dtype=np.float64)
+    np.divide(np.asarray(image).transpose(2, 0, 1), 255.0, out=planes)
+    return planes
 
 
 def _luma(rgb: F64) -> F64:
@@ -316,20 +320,37 @@ def _interior(foreground: BoolArray) -> BoolArray:
 
 def _box_mean(values: F64, radius: int) -> F64:
     """``(..., H, W)`` -> mean over each ``(2 radius + 1)`` square window of each ``(H, W)``
-    plane, edges reflected (all planes in one pass: padding is most of the cost)."""
+    plane, edges reflected (all planes in one pass)."""
     size = 2 * radius + 1
-    leading = [(0, 0)] * (values.ndim - 2)
-    padded = np.pad(values, [*leading, (radius, radius), (radius, radius)], mode="reflect")
     height, width = values.shape[-2:]
-    # Separable and in place: shifted rows summed, then shifted columns of that.
+    # Separable and in place: shifted rows summed, then shifted columns of that. Only the rows
+    # are padded for the first pass and the columns of its sums for the second, which adds
+    # the same numbers in the same order as padding both first (np.pad), at a third the cost.
+    padded = _reflect_pad(values, radius, axis=-2)
     rows = padded[..., :height, :].copy()
     for shift in range(1, size):
         rows += padded[..., shift : shift + height, :]
-    total = rows[..., :width].copy()
+    padded = _reflect_pad(rows, radius, axis=-1)
+    total = padded[..., :width].copy()
     for shift in range(1, size):
-        total += rows[..., shift : shift + width]
+        total += padded[..., shift : shift + width]
     total /= size * size
     return total
+
+
+def _reflect_pad(values: F64, radius: int, axis: int) -> F64:
+    """``values`` padded by ``radius`` on both ends of ``axis`` (-2 or -1), reflected about
+    the edge samples as ``np.pad``'s ``reflect`` does (``2 1 | 0 1 2 ... | n-2 n-3``)."""
+    length = values.shape[axis]
+    shape = list(values.shape)
+    shape[axis] += 2 * radius
+    padded = np.empty(shape, dtype=values.dtype)
+    source, target = np.moveaxis(values, axis, 0), np.moveaxis(padded, axis, 0)
+    target[radius : radius + length] = source
+    for step in range(1, radius + 1):
+        target[radius - step] = source[step]
+        target[radius + length - 1 + step] = source[length - 1 - step]
+    return padded
 
 
 def _quantiles(values: F64, levels: tuple[float, ...]) -> F64:
@@ -426,7 +447,7 @@ def _structure(reflectance: F64, foreground: BoolArray) -> tuple[F64, F64]:
     the radial histogram measures each edge against the direction to the centre (outline edges
     run across it, inner ones any way).
     """
-    dy, dx = (np.asarray(part, dtype=np.float64) for part in np.gradient(reflectance))
+    dy, dx = _gradient(reflectance)
     # np.hypot guards against overflow that gradients of log values never reach, at ten times
     # the cost of the square root.
     magnitude = np.sqrt(dx * dx + dy * dy)
@@ -472,6 +493,23 @@ def _structure(reflectance: F64, foreground: BoolArray) -> tuple[F64, F64]:
 
 
 _ROWS, _COLS = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+
+
+def _gradient(values: F64) -> tuple[F64, F64]:
+    """``np.gradient`` of a ``(H, W)`` plane at unit spacing, ``(d/dy, d/dx)``: central
+    differences halved inside, one-sided ones at the edges; the same numbers without its
+    generic set-up."""
+    dy = np.empty_like(values)
+    np.subtract(values[2:], values[:-2], out=dy[1:-1])
+    dy[1:-1] /= 2.0
+    np.subtract(values[1], values[0], out=dy[0])
+    np.subtract(values[-1], values[-2], out=dy[-1])
+    dx = np.empty_like(values)
+    np.subtract(values[:, 2:], values[:, :-2], out=dx[:, 1:-1])
+    dx[:, 1:-1] /= 2.0
+    np.subtract(values[:, 1], values[:, 0], out=dx[:, 0])
+    np.subtract(values[:, -1], values[:, -2], out=dx[:, -1])
+    return dy, dx
 
 
 def _direction_histogram(angles: F64, weights: F64, bins: int) -> F64:

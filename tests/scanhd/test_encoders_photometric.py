@@ -9,13 +9,14 @@ multiplies the linear radiance, the sensor adds noise, then the camera clips and
 from __future__ import annotations
 
 from itertools import combinations
+from pathlib import Path
 
 import numpy as np
 import pytest
 from PIL import Image
 
 from scanhd.encoders import photometric
-from scanhd.encoders.photometric import FEATURE_NAMES, PhotometricDescriptor
+from scanhd.encoders.photometric import FEATURE_NAMES, VERSION, PhotometricDescriptor
 
 HEIGHT, WIDTH = 480, 640
 SURFACES = ("specular", "neutral", "dark", "mixed")
@@ -225,3 +226,28 @@ def test_the_part_s_edges_are_described_whatever_its_place_and_rotation_in_the_f
     other_part = np.linalg.norm(upright - plain)
     for view in moved:
         assert np.linalg.norm(upright - view) < 0.5 * other_part
+
+
+def _reference_photos() -> list[Image.Image]:
+    """Every light and surface, sizes that need a resize and a reduction, grey, flat photos."""
+    photos = [render(surface, light, 0) for surface in SURFACES for light in LIGHTS]
+    photos += [
+        render("mixed", "side", 1).resize(size) for size in [(160, 120), (333, 250), (1000, 700)]
+    ]
+    photos += [
+        render("specular", "dim", 2).convert("L"),
+        Image.new("RGB", (640, 480), (120, 60, 30)),
+        Image.new("RGB", (640, 480)),
+    ]
+    return photos
+
+
+def test_descriptor_values_are_those_its_version_was_frozen_with() -> None:
+    """The answers a model gives depend on every bit of the descriptor (it was trained on cached
+    ones), so a faster computation must give the same float32 values. ``data/<VERSION>.npy``
+    holds them as first computed for these photos; a deliberate change bumps ``VERSION`` and
+    writes a new file."""
+    frozen = np.load(Path(__file__).parent / "data" / f"{VERSION}.npy")
+    np.testing.assert_array_equal(
+        PhotometricDescriptor().describe_batch(_reference_photos()), frozen
+    )
