@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import sqlite3
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -23,7 +22,13 @@ from flywheel.importing import import_dataset, training_rows
 from flywheel.models import TrainedModel, train_model
 from flywheel.review.store_checks import StoreChecker
 from flywheel.store import keys, versions
-from flywheel.store.database import make_engine, session_factory, transaction, upgrade
+from flywheel.store.database import (
+    make_engine,
+    seal_sqlite_file,
+    session_factory,
+    transaction,
+    upgrade,
+)
 from flywheel.synth.world import default_world
 from scanhd import artifact
 from scanhd.dataset import Dataset, read_dataset
@@ -259,8 +264,7 @@ def _bake_store(
     finally:
         engine.dispose()
     # One self-contained file: its WAL checkpointed into it, so a plain copy is the whole store.
-    with sqlite3.connect(_sqlite_file(store_settings)) as database:
-        database.execute("PRAGMA journal_mode=DELETE")
+    seal_sqlite_file(_sqlite_file(store_settings))
     shutil.rmtree(store, ignore_errors=True)
     building.rename(store)
 

@@ -1,13 +1,10 @@
-"""What the review API and the review page share: an item's rows and applying a verdict."""
+"""What the review API and the review page share: applying a verdict."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
 from typing import Any
-
-from sqlalchemy.orm import Session
 
 from app.state import ServiceState
 from flywheel.review.bulk import BulkOutcome, accept_selection
@@ -21,33 +18,6 @@ from flywheel.review.verdicts import (
     decide_group,
 )
 from flywheel.store.database import transaction
-from flywheel.store.models import RecommendationRecord, ReviewItem, Sample
-
-
-@dataclass(frozen=True)
-class ItemRows:
-    """A review item with what it is about: a stored sample or a live recommendation."""
-
-    item: ReviewItem
-    sample: Sample | None
-    recommendation: RecommendationRecord | None
-
-    @property
-    def subject(self) -> Sample | RecommendationRecord:
-        """The sample, or for a live item the recommendation (both have photo and instruction)."""
-        subject = self.sample or self.recommendation
-        assert subject is not None
-        return subject
-
-
-def item_rows(session: Session, item: ReviewItem) -> ItemRows:
-    sample = session.get(Sample, item.sample_id) if item.sample_id else None
-    recommendation = (
-        session.get(RecommendationRecord, item.recommendation_id)
-        if item.recommendation_id
-        else None
-    )
-    return ItemRows(item, sample, recommendation)
 
 
 def judging(state: ServiceState) -> dict[str, Any]:

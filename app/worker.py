@@ -27,7 +27,6 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 
-from sqlalchemy import func, select
 from sqlalchemy.exc import SQLAlchemyError
 from threadpoolctl import threadpool_limits
 
@@ -38,7 +37,7 @@ from app.settings import Settings, get_settings
 from flywheel.errors import ConflictError
 from flywheel.retraining import Retrainer, Started, claim, enqueue, requeue
 from flywheel.review.store_checks import StoreChecker
-from flywheel.store.models import RetrainJob, SampleEvent
+from flywheel.store.retrain_jobs import settled_since_last_start
 
 logger = logging.getLogger("scanhd.worker")
 
@@ -159,12 +158,7 @@ class FlywheelWorker:
     def _pending_changes(self) -> int:
         """Samples that became canonical or rejected since the last retrain started."""
         with self._base.sessions() as session:
-            since = session.scalar(select(func.max(RetrainJob.started_at)))
-            query = select(SampleEvent.changes).where(SampleEvent.action == "status")
-            if since is not None:
-                query = query.where(SampleEvent.at > since)
-            changes = session.scalars(query).all()
-        return sum(1 for change in changes if change["status"][1] in ("canonical", "rejected"))
+            return settled_since_last_start(session)
 
 
 def run_worker(settings: Settings, *, stop_with_parent: bool = False) -> None:

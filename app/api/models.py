@@ -6,8 +6,6 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query
 from fastapi.concurrency import run_in_threadpool
-from sqlalchemy import func, select
-from sqlalchemy.orm import Session
 
 from app.deps import AdminCaller, ReaderCaller, SessionDep, StateDep
 from app.error_responses import errors
@@ -20,10 +18,8 @@ from app.schemas import (
     RetrainJobsPublic,
 )
 from app.state import ServiceState
-from flywheel.errors import NotFoundError
 from flywheel.retraining import enqueue
-from flywheel.store import versions
-from flywheel.store.models import RetrainJob
+from flywheel.store import retrain_jobs, versions
 
 router = APIRouter(prefix="/v1/models", tags=["models"])
 
@@ -76,7 +72,7 @@ def start_retrain(
     is ``queued`` until ``scanhd worker`` runs it; its ``status`` tells how it ended."""
     job_id = enqueue(state.sessions, (body or RetrainCreate()).kind, caller.name)
     with state.sessions() as session:
-        return retrain_job_public(_job(session, job_id))
+        return retrain_job_public(retrain_jobs.get_job(session, job_id))
 
 
 @router.get(
@@ -90,11 +86,8 @@ def list_retrains(
     caller: ReaderCaller,
     limit: Annotated[int, Query(ge=1, le=200)] = 20,
 ) -> RetrainJobsPublic:
-    jobs = session.scalars(
-        select(RetrainJob).order_by(RetrainJob.started_at.desc()).limit(limit)
-    ).all()
-    count = session.scalar(select(func.count()).select_from(RetrainJob)) or 0
-    return RetrainJobsPublic(data=[retrain_job_public(job) for job in jobs], count=count)
+    page = retrain_jobs.list_jobs(session, limit=limit)
+    return RetrainJobsPublic(data=[retrain_job_public(job) for job in page.jobs], count=page.count)
 
 
 @router.get(
@@ -104,11 +97,4 @@ def list_retrains(
     responses=errors(401, 403, 404, 503),
 )
 def read_retrain(job_id: str, session: SessionDep, caller: ReaderCaller) -> RetrainJobPublic:
-    return retrain_job_public(_job(session, job_id))
-
-
-def _job(session: Session, job_id: str) -> RetrainJob:
-    job = session.get(RetrainJob, job_id)
-    if job is None:
-        raise NotFoundError("retrain job", job_id)
-    return job
+    return retrain_job_public(retrain_jobs.get_job(session, job_id))

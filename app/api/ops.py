@@ -5,7 +5,6 @@ from __future__ import annotations
 from fastapi import APIRouter
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, Response
-from sqlalchemy import func, select, text
 from sqlalchemy.exc import SQLAlchemyError
 
 from app.deps import StateDep
@@ -14,11 +13,10 @@ from app.errors import error_body
 from app.observability import METRICS_CONTENT_TYPE, render_metrics
 from app.schemas import Health, Readiness
 from app.state import ServiceState
-from flywheel.store.models import ReviewItem
+from flywheel.review.queue import depth_by_status
+from flywheel.store.database import check_connection
 
 router = APIRouter(tags=["operations"])
-
-QUEUED_STATUSES = ("open", "claimed")
 
 
 @router.get("/healthz", response_model=Health, summary="The process is alive")
@@ -36,8 +34,7 @@ def readyz(state: StateDep) -> Readiness | JSONResponse:
     if not state.registry.loaded:
         return _unready("model_unavailable", "no model version is loaded yet")
     try:
-        with state.engine.connect() as connection:
-            connection.execute(text("SELECT 1"))
+        check_connection(state.engine)
     except SQLAlchemyError as exc:
         return _unready(
             "database_unavailable", f"the database does not answer ({type(exc).__name__})"
@@ -63,16 +60,9 @@ def _queue_depth(state: ServiceState) -> dict[str, int]:
     """Review items not yet decided, by status (open or claimed)."""
     try:
         with state.sessions() as session:
-            rows = session.execute(
-                select(ReviewItem.status, func.count())
-                .where(ReviewItem.status.in_(QUEUED_STATUSES))
-                .group_by(ReviewItem.status)
-            ).all()
+            return depth_by_status(session)
     except SQLAlchemyError:
         return {}
-    depth = dict.fromkeys(QUEUED_STATUSES, 0)
-    depth.update({status: count for status, count in rows})
-    return depth
 
 
 def _unready(code: str, message: str) -> JSONResponse:

@@ -11,7 +11,7 @@ from sqlalchemy.orm import Session
 from app.deps import ReviewerCaller, SessionDep, StateDep
 from app.error_responses import errors
 from app.public import review_item_public, verdict_public
-from app.reviewing import deciding, item_rows
+from app.reviewing import deciding
 from app.schemas import (
     MAX_OFFSET,
     ReviewItemPublic,
@@ -25,12 +25,16 @@ from flywheel.review.verdicts import FeedbackNote, VerdictInput
 from flywheel.store.database import transaction
 from flywheel.store.keys import Caller
 from flywheel.store.models import ReviewItem
+from flywheel.store.review_items import ItemRows, item_rows, items_rows
 
 router = APIRouter(prefix="/v1/review", tags=["review"])
 
 
 def item_public(session: Session, item: ReviewItem) -> ReviewItemPublic:
-    rows = item_rows(session, item)
+    return rows_public(item_rows(session, item))
+
+
+def rows_public(rows: ItemRows) -> ReviewItemPublic:
     return review_item_public(rows.item, rows.sample, rows.recommendation)
 
 
@@ -48,7 +52,7 @@ def read_queue(
 ) -> ReviewQueuePublic:
     page = queue.list_queue(session, limit=limit, offset=offset)
     return ReviewQueuePublic(
-        data=[item_public(session, item) for item in page.items], count=page.count
+        data=[rows_public(rows) for rows in items_rows(session, page.items)], count=page.count
     )
 
 

@@ -3,6 +3,7 @@ together, and the bulk accept of a filtered selection."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Annotated
 
 from fastapi import APIRouter, Query
@@ -13,7 +14,7 @@ from app.api.review import verdict_input
 from app.deps import ReviewerCaller, SessionDep, StateDep
 from app.error_responses import errors
 from app.public import review_item_public, verdict_public
-from app.reviewing import accepting, deciding_group, item_rows
+from app.reviewing import accepting, deciding_group
 from app.schemas import (
     MAX_OFFSET,
     BulkAcceptCreate,
@@ -31,6 +32,7 @@ from flywheel.review.verdicts import FeedbackNote, ViewVerdict
 from flywheel.store.database import transaction
 from flywheel.store.keys import Caller
 from flywheel.store.models import utc_now
+from flywheel.store.review_items import ItemRows, items_rows
 
 router = APIRouter(prefix="/v1/review/groups", tags=["review"])
 
@@ -38,8 +40,17 @@ Text = Annotated[str | None, Query(min_length=1, max_length=100)]
 
 
 def group_public(session: Session, group: groups.ReviewGroup) -> ReviewGroupPublic:
+    return groups_public(session, [group])[0]
+
+
+def groups_public(session: Session, shown: Sequence[groups.ReviewGroup]) -> list[ReviewGroupPublic]:
+    """Each group as the API shows it, the rows of all their views read in one batch."""
+    rows = iter(items_rows(session, [item for group in shown for item in group.items]))
+    return [_group_public(group, [next(rows) for _ in group.items]) for group in shown]
+
+
+def _group_public(group: groups.ReviewGroup, views: list[ItemRows]) -> ReviewGroupPublic:
     now = utc_now()
-    views = [item_rows(session, item) for item in group.items]
     expiries = [item.lease_expires_at for item in group.items if item.lease_expires_at]
     holder, closest = group.holder(now), group.closest
     return ReviewGroupPublic(
@@ -79,9 +90,7 @@ def read_groups(
     any of its views matches."""
     selection = groups.QueueFilter(source, criterion, object_id, cell_id)
     page = groups.list_groups(session, selection, sort=sort, limit=limit, offset=offset)
-    return ReviewGroupsPublic(
-        data=[group_public(session, group) for group in page.groups], count=page.count
-    )
+    return ReviewGroupsPublic(data=groups_public(session, page.groups), count=page.count)
 
 
 @router.post(

@@ -6,7 +6,6 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query
 from fastapi.responses import Response
-from sqlalchemy import func, select
 
 from app.deps import PhotoReader, ReviewerCaller, SessionDep, StateDep
 from app.error_responses import errors
@@ -14,7 +13,6 @@ from app.photo_response import photo_response
 from app.public import sample_detail, sample_public
 from app.schemas import MAX_OFFSET, SampleDetail, SamplesPublic
 from flywheel.store import samples
-from flywheel.store.models import Sample
 
 router = APIRouter(prefix="/v1/samples", tags=["samples"])
 
@@ -37,24 +35,10 @@ def list_samples(
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
 ) -> SamplesPublic:
-    conditions = [
-        column == value
-        for column, value in (
-            (Sample.status, status),
-            (Sample.provenance, provenance),
-            (Sample.key, key),
-        )
-        if value is not None
-    ]
-    count = session.scalar(select(func.count()).select_from(Sample).where(*conditions)) or 0
-    rows = session.scalars(
-        select(Sample)
-        .where(*conditions)
-        .order_by(Sample.created_at.desc(), Sample.id)
-        .limit(limit)
-        .offset(offset)
-    ).all()
-    return SamplesPublic(data=[sample_public(row) for row in rows], count=count)
+    page = samples.list_samples(
+        session, status=status, provenance=provenance, key=key, limit=limit, offset=offset
+    )
+    return SamplesPublic(data=[sample_public(row) for row in page.samples], count=page.count)
 
 
 @router.get(

@@ -10,15 +10,14 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import select
-
 from app.cli.service import CommandError, command_settings, database_sessions
 from app.photo_storage import build_photo_store
 from flywheel.importing import import_dataset
 from flywheel.knowledge import OBJECTS_BY_ID
 from flywheel.retraining import Retrainer
 from flywheel.review.store_checks import StoreChecker
-from flywheel.store.models import Photo, Sample
+from flywheel.store import samples
+from flywheel.store.models import Sample
 from flywheel.store.photos import EXTENSIONS
 from scanhd.dataset import MANIFEST, SLOT_FIELDS, read_dataset
 from scanhd.encoders import build_encoder
@@ -87,13 +86,7 @@ def _write_export(root: Path) -> int:
     lines = []
     with database_sessions() as sessions, sessions() as session:
         photos = build_photo_store(command_settings(), sessions.kw["bind"])
-        rows = session.execute(
-            select(Sample, Photo.media_type)
-            .join(Photo, Photo.sha256 == Sample.photo_sha256)
-            .where(Sample.status == "canonical")
-            .order_by(Sample.key, Sample.id)
-        ).all()
-        for sample, media_type in rows:
+        for sample, media_type in samples.canonical_with_media_types(session):
             image = f"images/{sample.photo_sha256}.{EXTENSIONS[media_type]}"
             if not (root / image).exists():
                 data, _ = photos.read(session, sample.photo_sha256, sample_id=sample.id)

@@ -24,7 +24,6 @@ from flywheel.store.database import (
     transaction,
     upgrade,
 )
-from flywheel.store.models import ApiKey
 from scanhd.errors import ScanHDError
 
 
@@ -178,7 +177,7 @@ def _keys_revoke(arguments: argparse.Namespace) -> None:
 
 def _keys_list(arguments: argparse.Namespace) -> None:
     with _session() as session:
-        for row in session.query(ApiKey).order_by(ApiKey.id):
+        for row in keys.list_keys(session):
             state = f"revoked {row.revoked_at:%Y-%m-%d}" if row.revoked_at else "active"
             grant = "  (all cells)" if row.sees_all_cells else ""
             print(f"{row.prefix}  {row.role:<8}  {state:<18}  {row.name}{grant}")

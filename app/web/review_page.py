@@ -15,13 +15,12 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, RedirectResponse, Response
 from fastapi.routing import APIRoute
 from fastapi.templating import Jinja2Templates
-from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.deps import SessionDep, StateDep
 from app.errors import status_of
 from app.photo_response import photo_response
-from app.reviewing import accepting, deciding, deciding_group, item_rows
+from app.reviewing import accepting, deciding, deciding_group
 from app.state import ServiceState
 from app.storable import storable_form
 from app.web.review_session import (
@@ -46,7 +45,8 @@ from flywheel.review import groups, queue
 from flywheel.review.verdicts import CRITERIA
 from flywheel.store.database import transaction
 from flywheel.store.keys import Caller
-from flywheel.store.models import ReviewItem, Sample, Verdict
+from flywheel.store.models import Sample, Verdict
+from flywheel.store.review_items import item_rows, items_rows, last_group_decisions, last_verdict
 from scanhd.errors import ScanHDError
 
 PACKAGE = Path(__file__).resolve().parent
@@ -161,16 +161,17 @@ def queue_page(
     """Keys waiting for a reviewer, each once; a key of one view opens its item page."""
     selection = queue_filter(request.query_params)
     listing = groups.list_groups(session, selection, sort=sort, limit=200)
+    shown = [*listing.groups, *groups.claimed_groups(session)]
+    # Every row's first view in one batch, not a query per row.
+    rows = list(zip(shown, items_rows(session, [group.items[0] for group in shown]), strict=True))
+    waiting = len(listing.groups)
     return page(
         request,
         "queue.html",
         {
-            "waiting": [(group, item_rows(session, group.items[0])) for group in listing.groups],
+            "waiting": rows[:waiting],
             "count": listing.count,
-            "claimed": [
-                (group, item_rows(session, group.items[0]))
-                for group in groups.claimed_groups(session)
-            ],
+            "claimed": rows[waiting:],
             "selection": selection,
             "sort": sort,
             "sorts": groups.SORTS,
@@ -327,25 +328,10 @@ def _last_group_verdicts(session: Session, key: str | None) -> tuple[str, Counte
     """How many views of ``key`` the verdict just given decided each way, for the notice."""
     if key is None:
         return None
-    closed = (
-        select(func.max(ReviewItem.closed_at)).where(ReviewItem.group_key == key).scalar_subquery()
-    )
-    decisions = session.scalars(
-        select(Verdict.decision)
-        .join(ReviewItem, ReviewItem.id == Verdict.item_id)
-        .where(ReviewItem.group_key == key, ReviewItem.closed_at == closed)
-    ).all()
+    decisions = last_group_decisions(session, key)
     return (key, Counter(decisions)) if decisions else None
 
 
 def _last_verdict(session: Session, item_id: str | None) -> tuple[Verdict, Sample | None] | None:
     """The verdict just given on ``item_id`` and the sample it left, for the queue's notice."""
-    if item_id is None:
-        return None
-    verdict = session.scalar(
-        select(Verdict).where(Verdict.item_id == item_id).order_by(Verdict.created_at.desc())
-    )
-    if verdict is None:
-        return None
-    sample_id = verdict.revision_id or verdict.sample_id
-    return verdict, session.get(Sample, sample_id) if sample_id else None
+    return last_verdict(session, item_id) if item_id is not None else None

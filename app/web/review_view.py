@@ -8,13 +8,13 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
-from app.reviewing import ItemRows, item_rows
 from flywheel.checks.margins import ParameterMargin
 from flywheel.review.groups import ReviewGroup
 from flywheel.review.margins import item_margin
 from flywheel.review.verdicts import FeedbackNote, VerdictInput, ViewVerdict, recommended_levels
 from flywheel.store.keys import Caller
 from flywheel.store.models import utc_now
+from flywheel.store.review_items import ItemRows, items_rows
 from scanhd.profile import Level, ParameterSpec, SensorProfile
 
 PARAMETER_FIELD = "parameter."
@@ -95,7 +95,7 @@ class GroupView:
 def group_view(
     session: Session, group: ReviewGroup, profile: SensorProfile, caller: Caller
 ) -> GroupView:
-    views = [item_view(item_rows(session, item), profile, caller) for item in group.items]
+    views = [item_view(rows, profile, caller) for rows in items_rows(session, group.items)]
     return GroupView(group, views)
 
 

@@ -205,3 +205,16 @@ def depth(session: Session) -> int:
         )
         or 0
     )
+
+
+UNDECIDED = ("open", "claimed")
+
+
+def depth_by_status(session: Session) -> dict[str, int]:
+    """Items not yet decided, by status: each of :data:`UNDECIDED`, zero when none."""
+    counts = session.execute(
+        select(ReviewItem.status, func.count())
+        .where(ReviewItem.status.in_(UNDECIDED))
+        .group_by(ReviewItem.status)
+    )
+    return {**dict.fromkeys(UNDECIDED, 0), **{status: count for status, count in counts}}

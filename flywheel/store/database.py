@@ -7,8 +7,9 @@ migrations in the ``migrations`` package; code refuses to run on a database that
 
 from __future__ import annotations
 
+import sqlite3
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import closing, contextmanager
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -17,7 +18,7 @@ from alembic import command
 from alembic.config import Config
 from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -54,6 +55,13 @@ def _configure_sqlite(connection: Any, _record: Any) -> None:
     cursor.close()
 
 
+def seal_sqlite_file(path: Path) -> None:
+    """Checkpoint the WAL into the SQLite file at ``path`` and leave WAL mode, so the file alone
+    is the whole database and a plain copy of it is complete (the next engine turns WAL on)."""
+    with closing(sqlite3.connect(path)) as database:
+        database.execute("PRAGMA journal_mode=DELETE")
+
+
 def session_factory(engine: Engine) -> sessionmaker[Session]:
     return sessionmaker(engine, expire_on_commit=False)
 
@@ -63,6 +71,13 @@ def transaction(factory: sessionmaker[Session]) -> Iterator[Session]:
     """A session that commits on success and rolls back on any error."""
     with factory() as session, session.begin():
         yield session
+
+
+def check_connection(engine: Engine) -> None:
+    """Run a trivial statement; raises :class:`SQLAlchemyError` when the database does not
+    answer (a readiness probe's question)."""
+    with engine.connect() as connection:
+        connection.execute(text("SELECT 1"))
 
 
 def alembic_config(url: str) -> Config:

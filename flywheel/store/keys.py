@@ -117,6 +117,11 @@ def require_role(caller: Caller, *roles: str) -> Caller:
     return caller
 
 
+def list_keys(session: Session) -> list[ApiKey]:
+    """Every key ever created, revoked ones too, oldest first."""
+    return list(session.scalars(select(ApiKey).order_by(ApiKey.id)))
+
+
 def has_admin(session: Session) -> bool:
     row = session.scalar(
         select(ApiKey.id).where(ApiKey.role == "admin", ApiKey.revoked_at.is_(None)).limit(1)

@@ -9,11 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from flywheel.errors import InvalidInputError, NotFoundError
-from flywheel.store.models import Sample, SampleEvent
+from flywheel.store.models import Photo, Sample, SampleEvent
 
 STATUSES = ("candidate", "needs_review", "canonical", "rejected")
 PROVENANCES = ("world", "import", "feedback", "review")
@@ -120,6 +120,54 @@ def get_sample(session: Session, sample_id: str) -> Sample:
     if row is None:
         raise NotFoundError("sample", sample_id)
     return row
+
+
+@dataclass(frozen=True)
+class SamplePage:
+    samples: list[Sample]
+    count: int
+    """How many samples match the filters, over every page."""
+
+
+def list_samples(
+    session: Session,
+    *,
+    status: str | None = None,
+    provenance: str | None = None,
+    key: str | None = None,
+    limit: int = 50,
+    offset: int = 0,
+) -> SamplePage:
+    """The samples matching every filter given, newest first (then by id), one page of them."""
+    conditions = [
+        column == value
+        for column, value in (
+            (Sample.status, status),
+            (Sample.provenance, provenance),
+            (Sample.key, key),
+        )
+        if value is not None
+    ]
+    count = session.scalar(select(func.count()).select_from(Sample).where(*conditions)) or 0
+    rows = session.scalars(
+        select(Sample)
+        .where(*conditions)
+        .order_by(Sample.created_at.desc(), Sample.id)
+        .limit(limit)
+        .offset(offset)
+    ).all()
+    return SamplePage(list(rows), count)
+
+
+def canonical_with_media_types(session: Session) -> list[tuple[Sample, str]]:
+    """Every canonical sample with its photo's media type, by key then id (the exported D*)."""
+    rows = session.execute(
+        select(Sample, Photo.media_type)
+        .join(Photo, Photo.sha256 == Sample.photo_sha256)
+        .where(Sample.status == "canonical")
+        .order_by(Sample.key, Sample.id)
+    )
+    return [(sample, media_type) for sample, media_type in rows]
 
 
 def history(session: Session, sample_id: str) -> list[SampleEvent]:

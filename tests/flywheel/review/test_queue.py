@@ -337,3 +337,26 @@ def test_bad_verdicts_are_refused_and_change_nothing(
         assert session.scalar(select(Verdict)) is None
         assert queue.get_item(session, item_id).status == "claimed"
         assert {row.status for row in session.scalars(select(Sample))} == {"candidate"}
+
+
+def test_the_depth_by_status_counts_open_and_claimed_items_and_zero_for_none(
+    sessions: sessionmaker[Session], tmp_path: Path, profile: SensorProfile
+) -> None:
+    with sessions() as session:
+        assert queue.depth_by_status(session) == {"open": 0, "claimed": 0}
+    ids = queued(sessions, tmp_path, 4)
+    with transaction(sessions) as session:
+        for item_id in ids[:2]:
+            queue.claim(session, item_id, "ana")
+    with transaction(sessions) as session:
+        decide(
+            session,
+            ids[0],
+            "ana",
+            VerdictInput("accept"),
+            profile=profile,
+            check_sample=failing_physical,
+        )
+    with sessions() as session:
+        assert queue.depth_by_status(session) == {"open": 2, "claimed": 1}
+        assert queue.depth(session) == 3

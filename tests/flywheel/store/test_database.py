@@ -1,3 +1,5 @@
+import sqlite3
+from contextlib import closing
 from datetime import UTC, datetime, timedelta, timezone
 from pathlib import Path
 
@@ -5,16 +7,19 @@ import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from sqlalchemy import inspect, text
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.exc import IntegrityError, SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
 from flywheel.errors import DatabaseNotReadyError
 from flywheel.store.database import (
     UPGRADE_HINT,
+    check_connection,
     current_revision,
     ensure_at_head,
     head_revision,
     make_engine,
+    seal_sqlite_file,
+    session_factory,
     sqlite_url,
     transaction,
     upgrade,
@@ -85,6 +90,37 @@ def test_an_unreachable_database_is_not_ready() -> None:
             current_revision(engine)
     finally:
         engine.dispose()
+
+
+def test_a_reachable_database_answers_and_an_unreachable_one_raises(backend: str) -> None:
+    engine = make_engine(backend)
+    absent = make_engine("postgresql+psycopg://postgres@127.0.0.1:1/absent?connect_timeout=2")
+    try:
+        check_connection(engine)
+        with pytest.raises(SQLAlchemyError):
+            check_connection(absent)
+    finally:
+        engine.dispose()
+        absent.dispose()
+
+
+def test_a_sealed_sqlite_file_is_the_whole_database_out_of_wal_mode(tmp_path: Path) -> None:
+    path = tmp_path / "sealed.db"
+    upgrade(sqlite_url(path))
+    engine = make_engine(sqlite_url(path))
+    try:
+        with transaction(session_factory(engine)) as session:
+            session.add(ApiKey(name="k", role="cell", prefix="p1", secret_sha256="0" * 64))
+    finally:
+        engine.dispose()
+    seal_sqlite_file(path)
+    assert not path.with_name("sealed.db-wal").exists()
+    copy = tmp_path / "copy" / "sealed.db"
+    copy.parent.mkdir()
+    copy.write_bytes(path.read_bytes())
+    with closing(sqlite3.connect(copy)) as database:
+        assert database.execute("PRAGMA journal_mode").fetchone() == ("delete",)
+        assert database.execute("SELECT name FROM api_keys").fetchall() == [("k",)]
 
 
 def test_sqlite_runs_with_wal_and_foreign_keys(tmp_path: Path) -> None:

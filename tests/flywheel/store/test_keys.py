@@ -100,3 +100,21 @@ def test_has_admin_ignores_revoked_admins(sessions: sessionmaker[Session]) -> No
         assert keys.has_admin(session)
         keys.revoke_key(session, row.prefix)
         assert not keys.has_admin(session)
+
+
+def test_every_key_is_listed_oldest_first_revoked_ones_too(
+    sessions: sessionmaker[Session],
+) -> None:
+    with transaction(sessions) as session:
+        assert keys.list_keys(session) == []
+        for role, name in (("admin", "root"), ("cell", "cell-1"), ("reviewer", "ana")):
+            keys.create_key(session, role, name)
+        keys.revoke_key(session, "cell-1")
+    with sessions() as session:
+        listed = keys.list_keys(session)
+    assert [(row.name, row.role) for row in listed] == [
+        ("root", "admin"),
+        ("cell-1", "cell"),
+        ("ana", "reviewer"),
+    ]
+    assert [row.revoked_at is not None for row in listed] == [False, True, False]

@@ -1,0 +1,84 @@
+"""Every query lives in ``flywheel``'s store functions: no module of ``app`` builds SQL or runs a
+statement on a session or connection itself."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import app
+
+SQL_BUILDERS = {"select", "text", "func", "insert", "update", "delete"}
+"""The statement builders of ``sqlalchemy`` (and ``sqlalchemy.sql``) an app module may not use."""
+STATEMENT_CALLS = {"execute", "scalars", "scalar", "get", "query"}
+"""What runs a statement, on a receiver named below."""
+DATABASE_RECEIVERS = ("session", "connection", "database")
+"""Receivers whose name ends in one of these: ``session``, ``self._session``, ``connection``."""
+
+
+def violations(source: str) -> list[str]:
+    """What in ``source`` builds SQL or runs a statement, as ``line: what``, by line."""
+    found: list[tuple[int, str]] = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("sqlalchemy"):
+            builders = sorted(alias.name for alias in node.names if alias.name in SQL_BUILDERS)
+            found += [(node.lineno, f"imports {node.module}.{name}") for name in builders]
+        elif (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id == "sqlalchemy"
+            and node.attr in SQL_BUILDERS
+        ):
+            found.append((node.lineno, f"uses sqlalchemy.{node.attr}"))
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr in STATEMENT_CALLS
+            and ast.unparse(node.func.value).lower().endswith(DATABASE_RECEIVERS)
+        ):
+            found.append((node.lineno, f"calls {ast.unparse(node.func)}"))
+    return [f"{line}: {what}" for line, what in sorted(found)]
+
+
+def test_the_rule_sees_each_way_of_querying_and_lets_store_calls_pass() -> None:
+    source = "\n".join(
+        [
+            "from sqlalchemy import func, select",
+            "from sqlalchemy.sql import text",
+            "import sqlalchemy",
+            "sqlalchemy.select(Sample)",
+            "session.execute(query)",
+            "self._session.scalar(query)",
+            "session.get(Sample, sample_id)",
+            "connection.execute(statement)",
+            "database.execute('PRAGMA journal_mode=DELETE')",
+            "session.query(ApiKey)",
+            # Allowed: a store function, a dict's get, the SQLAlchemy error types.
+            "from sqlalchemy.exc import SQLAlchemyError",
+            "samples.list_samples(session, status=status)",
+            "form.get('instruction')",
+            "self.retrainer.execute(started)",
+        ]
+    )
+    assert violations(source) == [
+        "1: imports sqlalchemy.func",
+        "1: imports sqlalchemy.select",
+        "2: imports sqlalchemy.sql.text",
+        "4: uses sqlalchemy.select",
+        "5: calls session.execute",
+        "6: calls self._session.scalar",
+        "7: calls session.get",
+        "8: calls connection.execute",
+        "9: calls database.execute",
+        "10: calls session.query",
+    ]
+
+
+def test_no_app_module_builds_sql_or_runs_a_statement() -> None:
+    root = Path(app.__file__).parent
+    found = [
+        f"{path.relative_to(root.parent)}:{violation}"
+        for path in sorted(root.rglob("*.py"))
+        for violation in violations(path.read_text(encoding="utf-8"))
+    ]
+    assert found == [], "queries belong in flywheel's store functions:\n" + "\n".join(found)
