@@ -73,7 +73,7 @@ bench: install
 chaos: install
 	$(PY) -m benchmarks.chaos
 
-# Build the image with podman and smoke-test it (15-25 min, needs root; see docker/smoke-test
+# Build the image with podman and smoke-test it (15-35 min, needs root; see docker/smoke-test
 # for its settings); not run by CI.
 smoke-test:
 	docker/smoke-test
