@@ -1,1 +1,4 @@
-"""The ``scanhd`` command line, one module per command group; :mod:`app.cli.main` is the entry point."""
+"""The ``scanhd`` command line, one module per command group.
+
+:mod:`app.cli.main` is the entry point.
+"""
