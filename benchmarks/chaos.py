@@ -7,7 +7,9 @@ on a tmpfs, and puts a cell's traffic on it (:mod:`benchmarks.traffic`: recommen
 every tenth answer). Under that traffic it injects, one after the other:
 
 - kill -9 of one worker (the supervisor replaces it);
-- kill -9 of the worker running a retrain (the lease is taken over once its heartbeat stops);
+- kill -9 of ``scanhd worker`` (``scanhd serve``'s worker child) while it runs a full retrain:
+  serve starts another, which takes the lease over once the dead one's heartbeat stopped
+  (``SCANHD_RETRAIN_TAKEOVER_SECONDS``, short here), marks the job ``abandoned`` and retries it;
 - the photo disk full for 10 s (the tmpfs shrunk to what it holds, then grown back);
 - PostgreSQL stopped for 10 s (PostgreSQL only);
 - kill -9 of the supervisor: what is left of the service is killed and ``scanhd serve`` started
@@ -39,7 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from benchmarks.accounting import account_rows, lost_rows, read_stored
-from benchmarks.cell_path import PAIRS, cell_pairs, cpu_seconds
+from benchmarks.cell_path import PAIRS, cell_pairs
 from benchmarks.serving import (
     WORKERS,
     Server,
@@ -69,7 +71,10 @@ PHOTO_DISK = "1G"
 """The photo tmpfs; the first start stores the default world's photos there."""
 FULL_HEADROOM_BYTES = 2 * 1024**2
 """Room left on the shrunk photo disk: a few dozen photos, then it is full."""
-RETRAIN_RETRY_S = 2.0
+RETRAIN_HEARTBEAT_S, RETRAIN_TAKEOVER_S = 1.0, 5.0
+"""A killed worker's lease is taken over 5 s after its last heartbeat (60 s by default)."""
+RETRY_TIMEOUT_S = 1200.0
+"""A retried full retrain of the default world on a busy machine takes minutes."""
 
 
 @dataclass
@@ -116,25 +121,55 @@ def kill_worker(target: Target, traffic: Traffic) -> tuple[float, str]:
 
 def kill_during_retrain(target: Target, traffic: Traffic) -> tuple[float, str]:
     server = target.server
-    threads = {pid: _thread_ids(pid) for pid in server.worker_pids()}
     status, job = post_json(server, "/v1/models/retrain", server.admin_key, {"kind": "full"})
     if status != 202:
         return time.monotonic(), f"the retrain was not started ({status} {job})"
-    time.sleep(2.0)  # the retrain's thread is the busiest new thread in its worker
-    busy = max(threads, key=lambda pid: _cpu_of_new_threads(pid, threads[pid]))
-    os.kill(busy, signal.SIGKILL)
+
+    def job_status(job_id: object) -> dict[str, object]:
+        return _get_json(server, f"/v1/models/retrain/{job_id}")[1]
+
+    if _wait_for(lambda: job_status(job["id"]).get("status") == "running") is None:
+        return time.monotonic(), "scanhd worker did not start the retrain"
+    [doomed] = worker_processes(server)
+    os.kill(doomed, signal.SIGKILL)
     killed = time.monotonic()
+    replaced = _wait_for(lambda: bool(set(worker_processes(server)) - {doomed}))
 
-    def retrain_accepted() -> bool:
-        status, _ = post_json(server, "/v1/models/retrain", server.admin_key)
-        if status != 202:
-            time.sleep(RETRAIN_RETRY_S)
-        return status == 202
+    def retried_by() -> object:
+        report = job_status(job["id"]).get("report")
+        return report.get("retried_by") if isinstance(report, dict) else None
 
-    accepted = _wait_for(retrain_accepted)
-    status, killed_job = _get_json(server, f"/v1/models/retrain/{job['id']}")
-    after = f"{accepted - killed:.0f} s" if accepted else f"not within {RECOVER_TIMEOUT_S:.0f} s"
-    return killed, f"killed job {killed_job.get('status', status)}; next retrain accepted {after}"
+    taken_over = _wait_for(lambda: retried_by() is not None)
+    notes = [
+        "scanhd worker " + (f"replaced after {replaced - killed:.1f} s" if replaced else "gone"),
+        f"killed job {job_status(job['id']).get('status')}",
+    ]
+    if taken_over is not None:
+        retry = retried_by()
+        finished = _wait_for(
+            lambda: job_status(retry).get("status") not in ("queued", "running"), RETRY_TIMEOUT_S
+        )
+        notes.append(
+            f"retried after {taken_over - killed:.1f} s, the retry "
+            + (
+                f"{job_status(retry).get('status')} after {finished - killed:.0f} s"
+                if finished
+                else f"unfinished after {RETRY_TIMEOUT_S:.0f} s"
+            )
+        )
+    return killed, "; ".join(notes)
+
+
+def worker_processes(server: Server) -> list[int]:
+    """The ``scanhd worker`` processes that ``scanhd serve`` started (its single-machine mode)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError):
+            parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+            command = (stat.parent / "cmdline").read_bytes().split(b"\0")
+            if parent == server.process.pid and b"app.worker" in command:
+                found.append(int(stat.parent.name))
+    return found
 
 
 def fill_photo_disk(target: Target, traffic: Traffic) -> tuple[float, str]:
@@ -275,6 +310,8 @@ def run_backend(backend: str, source: Path, concurrency: int, names: Sequence[st
         settings = {
             "SCANHD_DATABASE_URL": url,
             "SCANHD_RETRAIN_AFTER_SAMPLES": "0",
+            "SCANHD_RETRAIN_HEARTBEAT_SECONDS": str(RETRAIN_HEARTBEAT_S),
+            "SCANHD_RETRAIN_TAKEOVER_SECONDS": str(RETRAIN_TAKEOVER_S),
             "SCANHD_PHOTO_STORE": "directory",  # the photo-disk fault fills the photo directory
         }
         server = stack.enter_context(running_server(data_dir, settings))
@@ -326,18 +363,6 @@ def _get_json(server: Server, path: str) -> tuple[int, dict[str, object]]:
         return response.status, json.loads(response.read() or b"{}")
     finally:
         connection.close()
-
-
-def _thread_ids(pid: int) -> set[int]:
-    with contextlib.suppress(OSError):
-        return {int(task.name) for task in Path(f"/proc/{pid}/task").iterdir()}
-    return set()
-
-
-def _cpu_of_new_threads(pid: int, earlier: set[int]) -> float:
-    """CPU seconds of the threads of ``pid`` that did not exist in ``earlier``."""
-    new = _thread_ids(pid) - earlier
-    return sum(cpu_seconds([tid]) for tid in new)
 
 
 def main() -> None:
