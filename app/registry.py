@@ -3,7 +3,8 @@
 A version is loaded and checked completely (artifact checksums, encoder fingerprint, sensor
 profile) before the reference changes, so a request that already holds the old model finishes
 on it and a version that fails to load leaves the old one serving. Each worker process follows
-the database's active version with a background poll.
+the database's active version with a background poll, woken at once by an activation's
+notification on PostgreSQL.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from app.outage import OutageLog
 from flywheel.errors import ModelUnavailableError
 from flywheel.store import versions
 from flywheel.store.database import transaction
+from flywheel.store.notifications import MODEL_CHANNEL, Listener
 from scanhd import artifact
 from scanhd.errors import ArtifactError
 from scanhd.profile import SensorProfile
@@ -113,12 +115,18 @@ class ModelRegistry:
 
     def follow(self, interval_s: float, *also: Callable[[], None]) -> None:
         """Start a daemon thread that calls :meth:`sync`, then each of ``also`` (what else this
-        process follows in the database), every ``interval_s`` seconds."""
+        process follows in the database), every ``interval_s`` seconds and whenever a version
+        is activated (on PostgreSQL)."""
         if self._follower is not None:
             return
         self._stop.clear()
+        # Woken at once by an activation's notification (PostgreSQL); the interval is the poll.
+        listener = Listener(self._sessions.kw["bind"], MODEL_CHANNEL, stop=self._stop).listen()
         self._follower = threading.Thread(
-            target=self._follow, args=(interval_s, also), name="model-follower", daemon=True
+            target=self._follow,
+            args=(listener, interval_s, also),
+            name="model-follower",
+            daemon=True,
         )
         self._follower.start()
 
@@ -128,13 +136,21 @@ class ModelRegistry:
             self._follower.join(timeout=5)
             self._follower = None
 
-    def _follow(self, interval_s: float, also: tuple[Callable[[], None], ...]) -> None:
-        while not self._stop.wait(interval_s):
-            try:
-                self.sync()
-                for sync in also:
-                    sync()
-            except SQLAlchemyError as exc:
-                self._outage.failed("model follower", exc)
-            else:
-                self._outage.recovered()
+    def _follow(
+        self, listener: Listener, interval_s: float, also: tuple[Callable[[], None], ...]
+    ) -> None:
+        try:
+            while not self._stop.is_set():
+                listener.wait(interval_s)
+                if self._stop.is_set():
+                    return
+                try:
+                    self.sync()
+                    for sync in also:
+                        sync()
+                except SQLAlchemyError as exc:
+                    self._outage.failed("model follower", exc)
+                else:
+                    self._outage.recovered()
+        finally:
+            listener.close()

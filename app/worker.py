@@ -5,14 +5,18 @@ every worker, under the ``retrain`` lease), the retrain trigger's policy (an inc
 once enough samples changed, a full one after an incremental that could not unlearn), the
 consistency reference (refitted and stored whenever the canonical samples changed) and the live
 review triage. The web workers only serve, queue jobs and load what this process stored: the
-promoted model through the registry's poll, the reference through the checker's.
+promoted model through the registry's poll, the reference through the checker's. On PostgreSQL a
+queued retrain or a sample becoming canonical or rejected wakes the retrain loop at once
+(:mod:`flywheel.store.notifications`); the poll stays as the fallback, and is all SQLite has.
 
-It runs at a lower CPU priority with one BLAS thread, so a fit takes the cores the web workers
-leave idle. SIGTERM puts a running retrain back in the queue and ends the process; a worker killed
-outright leaves its job ``running`` until the lease expires
-(``SCANHD_RETRAIN_TAKEOVER_SECONDS`` after its last heartbeat), then the next worker marks it
-``abandoned`` and runs a retry. While the database is unreachable each loop backs off (doubling
-its wait up to ``BACKOFF_MAX_S``) and reports to the :class:`OutageLog`.
+It runs with one BLAS thread, and what nobody waits for (full retrains, the reference's fits,
+the triage) at a lower CPU priority, so those take the cores the web workers leave idle; an
+incremental retrain, which a reviewer's verdict waits for, runs at the web workers' own.
+SIGTERM puts a running retrain back in the queue and ends the process; a worker killed outright
+leaves its job ``running`` until the lease expires (``SCANHD_RETRAIN_TAKEOVER_SECONDS`` after
+its last heartbeat), then the next worker marks it ``abandoned`` and runs a retry. While the
+database is unreachable each loop backs off (doubling its wait up to ``BACKOFF_MAX_S``) and
+reports to the :class:`OutageLog`.
 """
 
 from __future__ import annotations
@@ -26,6 +30,8 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future
+from dataclasses import dataclass
 
 from sqlalchemy.exc import SQLAlchemyError
 from threadpoolctl import threadpool_limits
@@ -37,7 +43,10 @@ from app.settings import Settings, get_settings
 from flywheel.errors import ConflictError
 from flywheel.retraining import Retrainer, Started, claim, enqueue, requeue
 from flywheel.review.store_checks import StoreChecker
+from flywheel.store.models import RetrainJob
+from flywheel.store.notifications import RETRAIN_CHANNEL, Listener
 from flywheel.store.retrain_jobs import settled_since_last_start
+from flywheel.store.vocabulary import RetrainKind
 
 logger = logging.getLogger("scanhd.worker")
 
@@ -49,7 +58,27 @@ nothing."""
 STOP_WAIT_S = 5.0
 """How long a stopping worker waits for a loop to finish its step (a triage, a query)."""
 NICENESS = 10
-"""The worker's CPU priority below the web workers': a fit must not slow their answers."""
+"""The background work's CPU priority below the web workers': a fit must not slow their
+answers."""
+
+
+@dataclass(frozen=True)
+class Loop:
+    name: str
+    step: Callable[[], object]
+    every: float
+    """The poll interval (seconds)."""
+    channel: str | None = None
+    """The notification that wakes the loop before its poll (PostgreSQL)."""
+    background: bool = True
+    """Whether the loop's thread runs at :data:`NICENESS`."""
+
+
+def lower_priority() -> None:
+    """Run the calling thread, and the threads it starts, at :data:`NICENESS` (on Linux a nice
+    value belongs to a thread, so the rest of the process keeps its own)."""
+    with contextlib.suppress(OSError):
+        os.nice(NICENESS)
 
 
 class FlywheelWorker:
@@ -72,14 +101,17 @@ class FlywheelWorker:
         self._threads: list[threading.Thread] = []
 
     def start(self) -> None:
-        loops: list[tuple[str, Callable[[], object], float]] = [
-            ("retrain", self.retrain_step, POLL_S),
-            ("consistency reference", self.checker.update_reference, POLL_S),
-            ("live review triage", self.triage.run, self._settings.review_live_poll_seconds),
+        loops = [
+            Loop("retrain", self.retrain_step, POLL_S, RETRAIN_CHANNEL, background=False),
+            Loop("consistency reference", self.checker.update_reference, POLL_S),
+            Loop("live review triage", self.triage.run, self._settings.review_live_poll_seconds),
         ]
-        for name, step, every in loops:
+        for loop in loops:
+            listener = None
+            if loop.channel is not None:
+                listener = Listener(self._base.engine, loop.channel, stop=self._stop).listen()
             thread = threading.Thread(
-                target=self._loop, args=(name, step, every), name=name, daemon=True
+                target=self._loop, args=(loop, listener), name=loop.name, daemon=True
             )
             thread.start()
             self._threads.append(thread)
@@ -102,7 +134,7 @@ class FlywheelWorker:
         started = claim(self._base.sessions, self._policy, self._name)
         if started is None and self._due():
             with contextlib.suppress(ConflictError):  # one is queued or running already
-                enqueue(self._base.sessions, "incremental", "auto")
+                enqueue(self._base.sessions, RetrainKind.INCREMENTAL, "auto")
             started = claim(self._base.sessions, self._policy, self._name)
         if started is None:
             return
@@ -111,7 +143,7 @@ class FlywheelWorker:
                 requeue(self._base.sessions, started)
                 return
             self._current = started
-        job = self.retrainer.execute(started)
+        job = self._execute(started)
         with self._lock:
             self._current = None
         self._last_finished = time.monotonic()
@@ -121,27 +153,60 @@ class FlywheelWorker:
                 "fields": {"job": job.id, "status": job.status, "version": job.candidate_version}
             },
         )
-        if job.kind == "incremental" and job.report.get("changes", {}).get("needs_full_retrain"):
+        if job.kind == RetrainKind.INCREMENTAL and job.report.get("changes", {}).get(
+            "needs_full_retrain"
+        ):
             # Rejected samples learned inside a full fit have no recorded contribution to
             # subtract; the correction is served now, and a full fit removes them next.
             try:
-                enqueue(self._base.sessions, "full", "auto: rejected samples from a full fit")
+                enqueue(
+                    self._base.sessions, RetrainKind.FULL, "auto: rejected samples from a full fit"
+                )
             except ConflictError:
                 logger.info("a full retrain is due; another retrain is queued or running")
 
-    def _loop(self, name: str, step: Callable[[], object], every: float) -> None:
-        backoff = 0.0
-        while not self._stop.wait(backoff or every):
+    def _execute(self, started: Started) -> RetrainJob:
+        """Run a claimed retrain; a full one in a thread of its own at :data:`NICENESS` (a
+        thread's nice value cannot be lowered again, and an incremental one, which a verdict
+        waits for, runs at the web workers' priority)."""
+        if started.kind != RetrainKind.FULL:
+            return self.retrainer.execute(started)
+        outcome: Future[RetrainJob] = Future()
+
+        def run() -> None:
+            lower_priority()
             try:
-                step()
-                self._base.outage.recovered()
-                backoff = 0.0
-            except SQLAlchemyError as exc:
-                self._base.outage.failed(name, exc)
-                backoff = min(2 * backoff or every, BACKOFF_MAX_S)
-            except Exception:
-                logger.exception("%s failed", name)
-                backoff = min(2 * backoff or every, BACKOFF_MAX_S)
+                outcome.set_result(self.retrainer.execute(started))
+            except BaseException as exc:
+                outcome.set_exception(exc)
+
+        # A daemon, as the loops are: a stopping worker does not wait for a fit it requeued.
+        threading.Thread(target=run, name="full retrain", daemon=True).start()
+        return outcome.result()
+
+    def _loop(self, loop: Loop, listener: Listener | None) -> None:
+        if loop.background:
+            lower_priority()
+        wait = self._stop.wait if listener is None else listener.wait
+        backoff = 0.0
+        try:
+            while True:
+                wait(backoff or loop.every)
+                if self._stop.is_set():
+                    return
+                try:
+                    loop.step()
+                    self._base.outage.recovered()
+                    backoff = 0.0
+                except SQLAlchemyError as exc:
+                    self._base.outage.failed(loop.name, exc)
+                    backoff = min(2 * backoff or loop.every, BACKOFF_MAX_S)
+                except Exception:
+                    logger.exception("%s failed", loop.name)
+                    backoff = min(2 * backoff or loop.every, BACKOFF_MAX_S)
+        finally:
+            if listener is not None:
+                listener.close()
 
     def _due(self) -> bool:
         settings = self._settings
@@ -165,8 +230,6 @@ def run_worker(settings: Settings, *, stop_with_parent: bool = False) -> None:
     """``scanhd worker``: run until SIGTERM or SIGINT (or, as ``scanhd serve``'s child, until
     that parent is gone, even killed outright)."""
     configure_logging(settings.log_level)
-    with contextlib.suppress(OSError):
-        os.nice(NICENESS)
     parent = os.getppid()
     stopping = threading.Event()
     for number in (signal.SIGTERM, signal.SIGINT):

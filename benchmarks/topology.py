@@ -43,6 +43,7 @@ from benchmarks.serving import (
     running_server,
 )
 from benchmarks.traffic import Answer, Traffic, describe_failures, failures
+from flywheel.store.vocabulary import Split
 from flywheel.synth.world import default_world
 from scanhd.profile import load_profile
 from tests.app.service.server_process import ServerProcess, serving
@@ -170,8 +171,8 @@ def bench_verdict_served(a: Server, b: ServerProcess, world: Path) -> None:
         delay,
         "s",
         at_most(2),
-        f"bounded by the worker's poll {POLL_S:g} s (app/worker.py POLL_S), the retrain itself "
-        "and each web worker's SCANHD_MODEL_POLL_SECONDS (0.5 s)",
+        "the incremental retrain itself: the worker and each web worker's model follower are "
+        f"woken by NOTIFY (their polls, {POLL_S:g} s and SCANHD_MODEL_POLL_SECONDS, the fallback)",
     )
     row("  of which B answered the verdict", answered_s, "s")
     served = model_version(a.port)
@@ -231,7 +232,7 @@ def bench_recommend_during_retrain(
     idle_answers = idle.stop()
     idle_cpu = (cpu_seconds(worker) - idle_cpu) / (time.monotonic() - started)
 
-    add_canonical_samples_at(url, list(photos), "train")
+    add_canonical_samples_at(url, list(photos), Split.TRAIN)
     status, queued = post_json(a, "/v1/models/retrain", a.admin_key, {"kind": "full"})
     if status != 202:
         raise RuntimeError(f"retrain answered {status}: {queued}")

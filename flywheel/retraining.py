@@ -20,10 +20,9 @@ import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import timedelta
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
@@ -33,9 +32,19 @@ from flywheel.store import leases, versions
 from flywheel.store.database import transaction
 from flywheel.store.embeddings import image_embeddings, text_embeddings
 from flywheel.store.models import Contribution, RetrainJob, Sample, new_id, utc_now
+from flywheel.store.notifications import RETRAIN_CHANNEL, notify
 from flywheel.store.photos import PhotoStore
+from flywheel.store.vocabulary import (
+    PENDING_RETRAIN_STATUSES,
+    ContributionAction,
+    RetrainKind,
+    RetrainStatus,
+    SampleStatus,
+    Split,
+)
 from scanhd import artifact
-from scanhd.encoders.base import Encoder, FloatArray
+from scanhd.arrays import BoolArray, Float64Array, FloatArray
+from scanhd.encoders.base import Encoder
 from scanhd.intent.annotations import Annotations
 from scanhd.profile import SensorProfile
 from scanhd.recommender import ScanHDRecommender
@@ -44,12 +53,9 @@ from scanhd.training import annotate
 logger = logging.getLogger("scanhd.retrain")
 
 RETRAIN_LEASE = "retrain"
-PENDING_STATUSES = ("queued", "running")
-"""At most one job is in either (see :class:`~flywheel.store.models.RetrainJob`)."""
-Kind = Literal["incremental", "full"]
-Shares = NDArray[np.float64]
+Shares = Float64Array
 """Per held-out sample, the percentage of its parameters answered right ``(n,)``."""
-Right = NDArray[np.bool_]
+Right = BoolArray
 """Per held-out sample and parameter, whether the answer was right ``(n, P)``."""
 
 
@@ -88,7 +94,7 @@ class Started:
     """A retrain that holds the lease and has a job row."""
 
     job_id: str
-    kind: Kind
+    kind: RetrainKind
     holder: str
     heartbeat: leases.Heartbeat
 
@@ -111,13 +117,17 @@ class Retrainer:
         self._photos = photos
         self._policy = policy or RetrainPolicy()
         self._texts: dict[str, FloatArray] = {}
+        # The held-out batch and the last candidate's answers on it: the next incremental
+        # retrain starts from that candidate, so its gate scores only its own candidate.
+        self._holdout: Batch | None = None
+        self._scored: tuple[str, list[str], Right] | None = None
 
-    def run(self, kind: Kind, actor: str) -> RetrainJob:
+    def run(self, kind: RetrainKind, actor: str) -> RetrainJob:
         """Retrain now, in this thread; :class:`ConflictError` if another retrain is queued or
         running."""
         return self.execute(self.begin(kind, actor))
 
-    def begin(self, kind: Kind, actor: str) -> Started:
+    def begin(self, kind: RetrainKind, actor: str) -> Started:
         """Take the retrain lease and record a running job (quick; :meth:`execute` does the work).
 
         Raises :class:`ConflictError` if another retrain is queued or running on any replica. A
@@ -130,10 +140,16 @@ class Retrainer:
             with transaction(self._sessions) as session:
                 _abandon_running(session, holder)
                 session.flush()  # the abandoned job leaves the one-pending index first
-                if session.scalar(select(RetrainJob.id).where(RetrainJob.status == "queued")):
+                if session.scalar(
+                    select(RetrainJob.id).where(RetrainJob.status == RetrainStatus.QUEUED)
+                ):
                     raise ConflictError("a retrain is already queued")
                 job = RetrainJob(
-                    id=new_id(), kind=kind, started_by=actor, status="running", report={}
+                    id=new_id(),
+                    kind=kind,
+                    started_by=actor,
+                    status=RetrainStatus.RUNNING,
+                    report={},
                 )
                 session.add(job)
         except BaseException:
@@ -147,17 +163,25 @@ class Retrainer:
             try:
                 report, candidate, promoted = self._retrain(started)
                 status = (
-                    "promoted" if promoted else ("skipped" if candidate is None else "rejected")
+                    RetrainStatus.PROMOTED
+                    if promoted
+                    else (RetrainStatus.SKIPPED if candidate is None else RetrainStatus.REJECTED)
                 )
             except Exception as exc:
                 logger.exception("retrain failed")
-                report, candidate, promoted, status = {"error": str(exc)}, None, False, "failed"
+                report, candidate, promoted, status = (
+                    {"error": str(exc)},
+                    None,
+                    False,
+                    RetrainStatus.FAILED,
+                )
             with transaction(self._sessions) as session:
                 job = session.get(RetrainJob, started.job_id, with_for_update=True)
                 assert job is not None
-                if job.status == "running":  # not abandoned by a retrain that took over
+                if job.status == RetrainStatus.RUNNING:  # not abandoned by a retrain that took over
                     job.status, job.report, job.promoted = status, report, promoted
-                    job.kind = str(report.get("kind", job.kind))  # an incremental may run full
+                    # An incremental may have run full.
+                    job.kind = RetrainKind(report.get("kind", job.kind))
                     job.parent_version = report.get("parent")
                     job.candidate_version, job.finished_at = candidate, utc_now()
         finally:
@@ -176,21 +200,21 @@ class Retrainer:
             parent_data = parent_bytes.artifact
             lineage = _lineage(session, parent_version)
             known = _has_contributions(session, lineage)
-        if kind == "incremental" and not known:
+        if kind == RetrainKind.INCREMENTAL and not known:
             # A version registered from outside the flywheel (trained elsewhere) says nothing
             # about which stored samples it learned, so adding to it would learn them twice.
-            kind = "full"
+            kind = RetrainKind.FULL
         parent = artifact.load(
             parent_data, encoder_fingerprint=self._encoder.fingerprint(), profile=self._profile
         )
-        holdout = self._batch(Sample.split == "holdout")
-        if kind == "incremental":
+        holdout = self._holdout_batch()
+        if kind == RetrainKind.INCREMENTAL:
             candidate, changes, weights = self._incremental(parent_data, lineage)
         else:
             candidate, changes, weights = self._full(parent.recommender)
         if candidate is None:
             return {"parent": parent_version, "changes": changes, "skipped": True}, None, False
-        right_before = self._right(parent.recommender, holdout)
+        right_before = self._right_of(parent_version, parent.recommender, holdout)
         right_after = self._right(candidate, holdout)
         before, after = _shares(right_before), _shares(right_after)
         allowed = allowed_drop(before, after, self._policy, holdout.keys)
@@ -240,16 +264,21 @@ class Retrainer:
                 )
             if promoted:
                 versions.set_active(session, version, "retrain")
+        self._scored = (version, holdout.ids, right_after)
         report = {"parent": parent_version, **metrics, "promoted": promoted, "version": version}
         return report, version, promoted
 
     def _incremental(
         self, parent_data: bytes, lineage: list[str]
-    ) -> tuple[ScanHDRecommender | None, dict[str, int], list[tuple[str, str, Any]]]:
+    ) -> tuple[ScanHDRecommender | None, dict[str, int], list[tuple[str, ContributionAction, Any]]]:
         with self._sessions() as session:
             state = _learned_state(session, lineage)
-        learned = {sid for sid, (action, _) in state.items() if action == "learned"}
-        new = self._batch(Sample.status == "canonical", Sample.split == "train", exclude=learned)
+        learned = {
+            sid for sid, (action, _) in state.items() if action == ContributionAction.LEARNED
+        }
+        new = self._batch(
+            Sample.status == SampleStatus.CANONICAL, Sample.split == Split.TRAIN, exclude=learned
+        )
         gone_ids = self._rejected(learned)
         removable = [sid for sid in gone_ids if state[sid][1] is not None]
         changes = {
@@ -260,25 +289,25 @@ class Retrainer:
         if not len(new) and not removable:
             return None, changes, []
         candidate = artifact.load(parent_data, profile=self._profile).recommender
-        recorded: list[tuple[str, str, Any]] = []
+        recorded: list[tuple[str, ContributionAction, Any]] = []
         if removable:
             gone = self._batch(Sample.id.in_(removable))
             order = [gone.ids.index(sid) for sid in removable]
             weights = np.asarray([state[sid][1] for sid in removable], dtype=np.float32)
             candidate.unlearn(gone.images[order], gone.texts[order], gone.targets[order], weights)
-            recorded += [(sid, "unlearned", None) for sid in removable]
+            recorded += [(sid, ContributionAction.UNLEARNED, None) for sid in removable]
         if len(new):
             candidate.partial_fit(new.images, new.texts, new.targets)
             recorded += [
-                (sid, "learned", [float(w) for w in row])
+                (sid, ContributionAction.LEARNED, [float(w) for w in row])
                 for sid, row in zip(new.ids, candidate.update_weights_, strict=True)
             ]
         return candidate, changes, recorded
 
     def _full(
         self, parent: ScanHDRecommender
-    ) -> tuple[ScanHDRecommender | None, dict[str, int], list[tuple[str, str, Any]]]:
-        data = self._batch(Sample.status == "canonical", Sample.split == "train")
+    ) -> tuple[ScanHDRecommender | None, dict[str, int], list[tuple[str, ContributionAction, Any]]]:
+        data = self._batch(Sample.status == SampleStatus.CANONICAL, Sample.split == Split.TRAIN)
         if not len(data):
             return None, {"learned": 0, "unlearned": 0, "needs_full_retrain": 0}, []
         # The parent's hyperparameters, as an artifact rebuilds a recommender from them.
@@ -291,16 +320,38 @@ class Retrainer:
             candidate.fit(data.images, data.texts, data.targets, data.annotations)
         candidate.copy_review_thresholds(parent)
         changes = {"learned": len(data), "unlearned": 0, "needs_full_retrain": 0}
-        return candidate, changes, [(sid, "learned", None) for sid in data.ids]
+        return candidate, changes, [(sid, ContributionAction.LEARNED, None) for sid in data.ids]
 
     def _rejected(self, learned: set[str]) -> list[str]:
         if not learned:
             return []
         with self._sessions() as session:
+            # Every rejected id, matched here: binding thousands of learned ids costs more.
             rows = session.scalars(
-                select(Sample.id).where(Sample.status == "rejected", Sample.id.in_(learned))
+                select(Sample.id).where(Sample.status == SampleStatus.REJECTED).order_by(Sample.id)
             ).all()
-        return list(rows)
+        return [sample_id for sample_id in rows if sample_id in learned]
+
+    def _holdout_batch(self) -> Batch:
+        """The held-out samples, read and embedded again only when their ids changed (a
+        stored sample's content never changes: a revision is a new sample)."""
+        with self._sessions() as session:
+            ids = list(
+                session.scalars(
+                    select(Sample.id).where(Sample.split == Split.HOLDOUT).order_by(Sample.id)
+                )
+            )
+        if self._holdout is None or self._holdout.ids != ids:
+            self._holdout = self._batch(Sample.split == Split.HOLDOUT)
+        return self._holdout
+
+    def _right_of(self, version: str, recommender: ScanHDRecommender, holdout: Batch) -> Right:
+        """:meth:`_right` of a parent, kept from the retrain that made it when it can be."""
+        if self._scored is not None:
+            scored_version, ids, right = self._scored
+            if scored_version == version and ids == holdout.ids:
+                return right
+        return self._right(recommender, holdout)
 
     def _batch(self, *conditions: Any, exclude: set[str] | None = None) -> Batch:
         with self._sessions() as session, session.begin():  # keeps embeddings computed here
@@ -378,18 +429,21 @@ def allowed_drop(
     return policy.tolerance_points + policy.noise_z * standard_error
 
 
-def enqueue(sessions: sessionmaker[Session], kind: Kind, actor: str) -> str:
+def enqueue(sessions: sessionmaker[Session], kind: RetrainKind, actor: str) -> str:
     """Queue a retrain for ``scanhd worker``; its job id. :class:`ConflictError` when a retrain
     is already queued or running on any replica (the one-pending index decides a race)."""
     try:
         with transaction(sessions) as session:
             pending = session.scalar(
-                select(RetrainJob.status).where(RetrainJob.status.in_(PENDING_STATUSES))
+                select(RetrainJob.status).where(RetrainJob.status.in_(PENDING_RETRAIN_STATUSES))
             )
             if pending is not None:
                 raise ConflictError(f"a retrain is already {pending}")
-            job = RetrainJob(id=new_id(), kind=kind, started_by=actor, status="queued", report={})
+            job = RetrainJob(
+                id=new_id(), kind=kind, started_by=actor, status=RetrainStatus.QUEUED, report={}
+            )
             session.add(job)
+            notify(session, RETRAIN_CHANNEL)
     except IntegrityError as exc:
         raise ConflictError("a retrain is already queued") from exc
     return job.id
@@ -406,9 +460,11 @@ def claim(sessions: sessionmaker[Session], policy: RetrainPolicy, worker: str) -
     """
     with sessions() as session:
         pending = session.scalar(
-            select(RetrainJob.status).where(RetrainJob.status.in_(PENDING_STATUSES))
+            select(RetrainJob.status).where(RetrainJob.status.in_(PENDING_RETRAIN_STATUSES))
         )
-    if pending is None or (pending == "running" and leases.held(sessions, RETRAIN_LEASE)):
+    if pending is None or (
+        pending == RetrainStatus.RUNNING and leases.held(sessions, RETRAIN_LEASE)
+    ):
         return None  # nothing to run, or its worker is alive: no write to the lease
     try:
         holder = _take_lease(sessions, policy, worker)
@@ -425,7 +481,7 @@ def claim(sessions: sessionmaker[Session], policy: RetrainPolicy, worker: str) -
         leases.release(sessions, RETRAIN_LEASE, holder)
         return None
     job_id, kind = found
-    return _started(sessions, policy, job_id, "full" if kind == "full" else "incremental", holder)
+    return _started(sessions, policy, job_id, kind, holder)
 
 
 def requeue(sessions: sessionmaker[Session], started: Started) -> None:
@@ -436,8 +492,8 @@ def requeue(sessions: sessionmaker[Session], started: Started) -> None:
     with transaction(sessions) as session:
         if leases.holds(session, RETRAIN_LEASE, started.holder):
             job = session.get(RetrainJob, started.job_id, with_for_update=True)
-            if job is not None and job.status == "running":
-                job.status = "queued"
+            if job is not None and job.status == RetrainStatus.RUNNING:
+                job.status = RetrainStatus.QUEUED
                 job.report = {**job.report, "requeued": {"at": utc_now().isoformat()}}
             leases.release_in(session, RETRAIN_LEASE, started.holder)
 
@@ -453,7 +509,11 @@ def _take_lease(sessions: sessionmaker[Session], policy: RetrainPolicy, actor: s
 
 
 def _started(
-    sessions: sessionmaker[Session], policy: RetrainPolicy, job_id: str, kind: Kind, holder: str
+    sessions: sessionmaker[Session],
+    policy: RetrainPolicy,
+    job_id: str,
+    kind: RetrainKind,
+    holder: str,
 ) -> Started:
     heartbeat = leases.Heartbeat(sessions, RETRAIN_LEASE, holder, policy.takeover, policy.heartbeat)
     return Started(job_id, kind, holder, heartbeat.start())
@@ -468,7 +528,7 @@ def _next_job(session: Session, holder: str) -> RetrainJob | None:
                 id=new_id(),
                 kind=dead.kind,
                 started_by=dead.started_by,
-                status="running",
+                status=RetrainStatus.RUNNING,
                 report={},
                 retries=dead.id,
             )
@@ -479,13 +539,13 @@ def _next_job(session: Session, holder: str) -> RetrainJob | None:
         return retry
     job = session.scalars(
         select(RetrainJob)
-        .where(RetrainJob.status == "queued")
+        .where(RetrainJob.status == RetrainStatus.QUEUED)
         .order_by(RetrainJob.started_at)
         .limit(1)
         .with_for_update()
     ).first()
     if job is not None:
-        job.status, job.started_at = "running", utc_now()
+        job.status, job.started_at = RetrainStatus.RUNNING, utc_now()
     return job
 
 
@@ -497,11 +557,13 @@ def _abandon_running(session: Session, found_by: str) -> list[RetrainJob]:
         f"found when {found_by} took the lease"
     )
     jobs = list(
-        session.scalars(select(RetrainJob).where(RetrainJob.status == "running").with_for_update())
+        session.scalars(
+            select(RetrainJob).where(RetrainJob.status == RetrainStatus.RUNNING).with_for_update()
+        )
     )
     for job in jobs:
         logger.warning("retrain job %s abandoned: %s", job.id, reason)
-        job.status, job.finished_at = "abandoned", now
+        job.status, job.finished_at = RetrainStatus.ABANDONED, now
         job.report = {**job.report, "abandoned": {"at": now.isoformat(), "reason": reason}}
     return jobs
 

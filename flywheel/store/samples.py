@@ -14,9 +14,8 @@ from sqlalchemy.orm import Session
 
 from flywheel.errors import InvalidInputError, NotFoundError
 from flywheel.store.models import Photo, Sample, SampleEvent
-
-STATUSES = ("candidate", "needs_review", "canonical", "rejected")
-PROVENANCES = ("world", "import", "feedback", "review")
+from flywheel.store.notifications import RETRAIN_CHANNEL, notify
+from flywheel.store.vocabulary import Provenance, SampleStatus, Split
 
 
 @dataclass(frozen=True)
@@ -24,19 +23,19 @@ class SampleInput:
     instruction: str
     photo_sha256: str
     parameters: dict[str, Any]
-    provenance: str
+    provenance: Provenance
     slots: dict[str, Any] | None = None
     key: str | None = None
     object_id: str | None = None
     attributes: dict[str, Any] | None = None
-    split: str = "train"
+    split: Split = Split.TRAIN
     image_embedding: bytes | None = None
 
 
 def add_sample(
     session: Session, sample: SampleInput, *, actor: str, reason: str, revises: str | None = None
 ) -> Sample:
-    if sample.provenance not in PROVENANCES:
+    if sample.provenance not in set(Provenance):
         raise InvalidInputError(f"unknown provenance {sample.provenance!r}")
     row = Sample(
         instruction=sample.instruction,
@@ -49,7 +48,7 @@ def add_sample(
         attributes=sample.attributes,
         split=sample.split,
         image_embedding=sample.image_embedding,
-        status="candidate",
+        status=SampleStatus.CANDIDATE,
         revises=revises,
     )
     session.add(row)
@@ -59,20 +58,24 @@ def add_sample(
         row,
         actor,
         "revised" if revises else "created",
-        {"status": [None, "candidate"], "parameters": [None, row.parameters]},
+        {"status": [None, SampleStatus.CANDIDATE], "parameters": [None, row.parameters]},
         reason,
     )
     return row
 
 
-def set_status(session: Session, sample: Sample, status: str, *, actor: str, reason: str) -> None:
-    if status not in STATUSES:
+def set_status(
+    session: Session, sample: Sample, status: SampleStatus, *, actor: str, reason: str
+) -> None:
+    if status not in set(SampleStatus):
         raise InvalidInputError(f"unknown status {status!r}")
     if status == sample.status:
         return
     _audit(session, sample, actor, "status", {"status": [sample.status, status]}, reason)
     sample.status = status
     session.flush()
+    if status in (SampleStatus.CANONICAL, SampleStatus.REJECTED):
+        notify(session, RETRAIN_CHANNEL)  # what the retrain trigger counts
 
 
 def record_checks(session: Session, sample: Sample, results: list[dict[str, Any]]) -> None:
@@ -99,7 +102,7 @@ def revise(
             instruction=instruction if instruction is not None else sample.instruction,
             photo_sha256=sample.photo_sha256,
             parameters=parameters if parameters is not None else sample.parameters,
-            provenance="review",
+            provenance=Provenance.REVIEW,
             slots=sample.slots,
             key=sample.key,
             object_id=sample.object_id,
@@ -111,7 +114,9 @@ def revise(
         reason=reason,
         revises=sample.id,
     )
-    set_status(session, sample, "rejected", actor=actor, reason=f"revised as {revision.id}")
+    set_status(
+        session, sample, SampleStatus.REJECTED, actor=actor, reason=f"revised as {revision.id}"
+    )
     return revision
 
 
@@ -132,8 +137,8 @@ class SamplePage:
 def list_samples(
     session: Session,
     *,
-    status: str | None = None,
-    provenance: str | None = None,
+    status: SampleStatus | None = None,
+    provenance: Provenance | None = None,
     key: str | None = None,
     limit: int = 50,
     offset: int = 0,
@@ -164,7 +169,7 @@ def canonical_with_media_types(session: Session) -> list[tuple[Sample, str]]:
     rows = session.execute(
         select(Sample, Photo.media_type)
         .join(Photo, Photo.sha256 == Sample.photo_sha256)
-        .where(Sample.status == "canonical")
+        .where(Sample.status == SampleStatus.CANONICAL)
         .order_by(Sample.key, Sample.id)
     )
     return [(sample, media_type) for sample, media_type in rows]

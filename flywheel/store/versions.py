@@ -10,6 +10,7 @@ from sqlalchemy.orm import Session, undefer
 
 from flywheel.errors import ConflictError, NotFoundError
 from flywheel.store.models import ActiveModel, ModelVersion, utc_now
+from flywheel.store.notifications import MODEL_CHANNEL, notify
 
 ACTIVE_ROW = 1
 
@@ -59,7 +60,8 @@ def active_version(session: Session) -> str | None:
 
 
 def set_active(session: Session, version: str, actor: str) -> None:
-    """Point the service at ``version`` (one row changes, so every replica sees one answer)."""
+    """Point the service at ``version`` (one row changes, so every replica sees one answer; their
+    model followers are woken when it commits)."""
     get_version(session, version)
     row = session.get(ActiveModel, ACTIVE_ROW)
     if row is None:
@@ -67,3 +69,4 @@ def set_active(session: Session, version: str, actor: str) -> None:
     else:
         row.version, row.activated_at, row.activated_by = version, utc_now(), actor
     session.flush()
+    notify(session, MODEL_CHANNEL)

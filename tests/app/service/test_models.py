@@ -6,14 +6,19 @@ from typing import Any
 
 import pytest
 
+from app.outage import OutageLog
 from app.registry import ModelRegistry
 from flywheel.store import versions
-from flywheel.store.database import make_engine, session_factory, transaction
+from flywheel.store.database import make_engine, session_factory, transaction, upgrade
 from flywheel.store.models import RecommendationRecord
+from scanhd.profile import SensorProfile
 from tests.app.service.conftest import Artifact, Service, register
 from tests.app.service.errors import assert_error
+from tests.postgres import PostgresServer
 
 FOLLOW_WINDOW_S = 5.0
+LONG_POLL_S = 120.0
+"""A follower's poll far longer than the window: only a notification wakes it in time."""
 ANSWERS_WAIT_S = 60.0
 """How long the concurrent recommends may take to record their first answers."""
 
@@ -147,6 +152,33 @@ def test_a_follower_worker_picks_up_an_activation_within_5_s(
         assert follower.current.version == model.version
         follower.follow(0.2)
         assert activate(service, second_model.version).status_code == 200
+        deadline = time.monotonic() + FOLLOW_WINDOW_S
+        while follower.current.version != second_model.version and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert follower.current.version == second_model.version
+    finally:
+        follower.stop()
+        engine.dispose()
+
+
+def test_on_postgresql_an_activation_wakes_a_follower_long_before_its_poll(
+    postgres: PostgresServer, model: Artifact, second_model: Artifact, profile: SensorProfile
+) -> None:
+    url = postgres.create_database()
+    upgrade(url)
+    register(url, model, second_model, active=model.version)
+    engine = make_engine(url)
+    follower = ModelRegistry(
+        session_factory(engine),
+        model.manifest["encoder"]["fingerprint"],
+        profile,
+        OutageLog(60),
+    )
+    try:
+        follower.sync()
+        follower.follow(LONG_POLL_S)
+        with transaction(session_factory(engine)) as session:
+            versions.set_active(session, second_model.version, "another replica")
         deadline = time.monotonic() + FOLLOW_WINDOW_S
         while follower.current.version != second_model.version and time.monotonic() < deadline:
             time.sleep(0.05)

@@ -17,7 +17,8 @@ from typing import Any
 import httpx
 import pytest
 
-from flywheel.store.database import transaction
+from app import worker
+from flywheel.store.database import transaction, upgrade
 from tests import canonical
 from tests.app.service.conftest import (
     Artifact,
@@ -28,9 +29,13 @@ from tests.app.service.conftest import (
     worker_beside,
 )
 from tests.app.service.worker_process import ROOT, start_worker, working
+from tests.postgres import PostgresServer
 from tests.processes import stop
 
 HEARTBEAT_S, TAKEOVER_S = 0.25, 2.0
+LONG_POLL_S = 120.0
+"""The worker's poll in a test that only a notification can wake it in time for."""
+WOKEN_WITHIN_S = 20.0
 ALWAYS_PROMOTED = {"retrain_tolerance_points": 100}
 """A candidate's held-out answers may drop by anything: the tests need a promotion to follow."""
 
@@ -96,6 +101,33 @@ def test_of_two_retrain_requests_at_once_one_is_queued_and_one_refused(service: 
     assert accepted.json()["status"] == "queued"
     listed = service.client.get("/v1/models/retrain", headers=service.headers("admin")).json()
     assert [job["id"] for job in listed["data"]] == [accepted.json()["id"]]
+
+
+def test_on_postgresql_a_queued_retrain_wakes_the_worker_long_before_its_poll(
+    postgres: PostgresServer,
+    tmp_path: Path,
+    model: Artifact,
+    photo: bytes,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(worker, "POLL_S", LONG_POLL_S)
+    url = postgres.create_database()
+    upgrade(url)
+    register(url, model, active=model.version)
+    with running(url, tmp_path / "data", role_keys(url)) as service:
+        add_canonical_samples(service, photo)
+        with worker_beside(service):
+            time.sleep(0.5)  # the loops are waiting
+            started = post_retrain(service)
+            assert started.status_code == 202, started.text
+            job_url = f"/v1/models/retrain/{started.json()['id']}"
+            deadline = time.monotonic() + WOKEN_WITHIN_S
+            job = started.json()
+            while job["status"] == "queued" and time.monotonic() < deadline:
+                time.sleep(0.05)
+                job = service.client.get(job_url, headers=service.headers("admin")).json()
+            assert job["status"] != "queued", "the worker slept through the queued job"
+            assert wait_for(service, job)["status"] in ("promoted", "rejected")
 
 
 def test_scanhd_worker_runs_a_queued_retrain_and_the_web_serves_its_model(
