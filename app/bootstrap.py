@@ -29,6 +29,7 @@ from flywheel.store.database import (
     transaction,
     upgrade,
 )
+from flywheel.store.vocabulary import Provenance, Role
 from flywheel.synth.world import default_world
 from scanhd import artifact
 from scanhd.dataset import Dataset, read_dataset
@@ -79,7 +80,7 @@ def prepare(settings: Settings, *, progress: bool = True) -> Prepared:
         admin_key = None
         with transaction(sessions) as session:
             if not keys.has_admin(session):
-                _, admin_key = keys.create_key(session, "admin", "admin")
+                _, admin_key = keys.create_key(session, Role.ADMIN, "admin")
     finally:
         engine.dispose()
     return Prepared(active, trained, admin_key)
@@ -99,7 +100,7 @@ def _train_first(
         )
         dataset = read_dataset(settings.first_start_data, profile)
         note = f"first model, trained on {settings.first_start_data} at first start"
-        return _train(settings, profile, sessions, dataset, "import", note, progress)
+        return _train(settings, profile, sessions, dataset, Provenance.IMPORT, note, progress)
     if profile.fingerprint()["parameters"] != load_profile().fingerprint()["parameters"]:
         print(
             f"no active model, and the generated world is labelled for the {DEFAULT_PROFILE} "
@@ -118,7 +119,7 @@ def _train_first(
     world_root = settings.data_dir if baked is None else baked.parent
     dataset = read_dataset(default_world(world_root, settings.first_start_world), profile)
     return _train(
-        settings, profile, sessions, dataset, "world", DEFAULT_MODEL_NOTE, progress, baked
+        settings, profile, sessions, dataset, Provenance.WORLD, DEFAULT_MODEL_NOTE, progress, baked
     )
 
 
@@ -127,7 +128,7 @@ def _train(
     profile: SensorProfile,
     sessions: sessionmaker[Session],
     dataset: Dataset,
-    provenance: str,
+    provenance: Provenance,
     note: str,
     progress: bool,
     baked: Path | None = None,
@@ -161,7 +162,7 @@ def _activate_and_import(
     model: TrainedModel,
     encoder: Encoder,
     cache: EmbeddingCache,
-    provenance: str,
+    provenance: Provenance,
     note: str,
     progress: bool,
 ) -> str:
@@ -257,7 +258,7 @@ def _bake_store(
             model,
             encoder,
             cache,
-            "world",
+            Provenance.WORLD,
             DEFAULT_MODEL_NOTE,
             progress,
         )

@@ -19,6 +19,7 @@ from app.state import ServiceState
 from flywheel.errors import PermissionDeniedError
 from flywheel.store.keys import Caller, authenticate, require_role
 from flywheel.store.photo_links import PhotoSigner
+from flywheel.store.vocabulary import Role
 
 api_key_header = APIKeyHeader(
     name="X-API-Key", auto_error=False, description="An API key from `scanhd keys create`."
@@ -63,7 +64,7 @@ def _authenticate(state: ServiceState, api_key: str | None) -> Caller:
         return authenticate(session, api_key)
 
 
-def role(*roles: str) -> Callable[[Caller], Awaitable[Caller]]:
+def role(*roles: Role) -> Callable[[Caller], Awaitable[Caller]]:
     """A dependency that admits callers with one of ``roles`` (admins always)."""
 
     async def check(caller: Annotated[Caller, Depends(get_caller)]) -> Caller:
@@ -90,7 +91,7 @@ async def photo_reader(
     """Who reads a photo: a reviewer's API key, or a signed link (from a Label Studio export)
     that a browser can follow without a key; a link's parameters, when present, decide."""
     if expires is None and signature is None:
-        caller = require_role(await get_caller(request, state, api_key), "reviewer")
+        caller = require_role(await get_caller(request, state, api_key), Role.REVIEWER)
         return caller.name
     if expires is None or signature is None:
         raise PermissionDeniedError("a photo link needs both 'expires' and 'signature'")
@@ -105,8 +106,8 @@ def _verify_photo_link(state: ServiceState, sample_id: str, expires: int, signat
     signer.verify(sample_id, expires, signature)
 
 
-CellCaller = Annotated[Caller, Depends(role("cell"))]
-ReviewerCaller = Annotated[Caller, Depends(role("reviewer"))]
-ReaderCaller = Annotated[Caller, Depends(role("cell", "reviewer"))]
-AdminCaller = Annotated[Caller, Depends(role("admin"))]
+CellCaller = Annotated[Caller, Depends(role(Role.CELL))]
+ReviewerCaller = Annotated[Caller, Depends(role(Role.REVIEWER))]
+ReaderCaller = Annotated[Caller, Depends(role(Role.CELL, Role.REVIEWER))]
+AdminCaller = Annotated[Caller, Depends(role(Role.ADMIN))]
 PhotoReader = Annotated[str, Depends(photo_reader)]

@@ -15,8 +15,9 @@ from datetime import datetime
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.observability import LIVE_ANSWERS_NOT_QUEUED
-from flywheel.review.live import BUDGET, DUPLICATE, triage
+from flywheel.review.live import triage
 from flywheel.store.models import utc_now
+from flywheel.store.vocabulary import Triage
 
 
 class LiveReviewTriage:
@@ -24,15 +25,15 @@ class LiveReviewTriage:
         self._sessions = sessions
         self._per_hour = per_hour
         self._holder = f"{socket.gethostname()}:{os.getpid()}"
-        for reason in (BUDGET, DUPLICATE):
+        for reason in (Triage.BUDGET, Triage.DUPLICATE):
             LIVE_ANSWERS_NOT_QUEUED.labels(reason)  # exported as 0 before the first one
 
-    def run(self, now: datetime | None = None) -> Counter[str]:
+    def run(self, now: datetime | None = None) -> Counter[Triage]:
         """Decide the pending answers of the windows closed by ``now``; the decisions by kind."""
         decided = triage(
             self._sessions, per_hour=self._per_hour, now=now or utc_now(), holder=self._holder
         )
-        for reason in (BUDGET, DUPLICATE):
+        for reason in (Triage.BUDGET, Triage.DUPLICATE):
             if decided[reason]:
                 LIVE_ANSWERS_NOT_QUEUED.labels(reason).inc(decided[reason])
         return decided

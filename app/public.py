@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-from typing import cast
-
 from app.schemas import (
     CheckResultPublic,
-    Decision,
     FeedbackPublic,
     ModelVersionPublic,
     ParameterChoicePublic,
@@ -150,7 +147,7 @@ def verdict_public(outcome: VerdictOutcome) -> VerdictPublic:
     return VerdictPublic(
         verdict_id=verdict.id,
         item_id=verdict.item_id,
-        decision=cast(Decision, verdict.decision),
+        decision=verdict.decision,
         sample=sample_public(outcome.sample) if outcome.sample is not None else None,
         requeued_item_id=outcome.requeued.id if outcome.requeued is not None else None,
     )

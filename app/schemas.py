@@ -18,9 +18,20 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from app.storable import ERROR_TYPE, REFUSAL, storable
+from flywheel.store.vocabulary import (
+    Decision,
+    FeedbackCriterion,
+    Outcome,
+    Provenance,
+    RetrainKind,
+    RetrainStatus,
+    ReviewSource,
+    ReviewStatus,
+    SampleStatus,
+    Split,
+)
 
 LevelValue = StrictInt | StrictFloat | StrictStr
-Outcome = Literal["ok", "saturated", "clipped", "dropouts", "too_sparse", "other"]
 
 MAX_OFFSET = 2**31 - 1
 """Largest page offset a listing takes (beyond it the databases' integers overflow)."""
@@ -197,10 +208,6 @@ class Readiness(BaseModel):
     model_version: str
 
 
-Decision = Literal["accept", "revise", "reject"]
-Criterion = Literal["instruction", "appearance", "cross_view", "physical", "parameters", "other"]
-
-
 class CheckResultPublic(BaseModel):
     name: str = Field(examples=["instruction"])
     passed: bool
@@ -215,12 +222,12 @@ class SamplePublic(BaseModel):
     photo_sha256: str
     parameters: dict[str, LevelValue]
     slots: dict[str, Any] | None
-    provenance: str
+    provenance: Provenance
     key: str | None
     object_id: str | None
     attributes: dict[str, Any] | None
-    split: str
-    status: str
+    split: Split
+    status: SampleStatus
     revises: str | None
     checks: list[CheckResultPublic] | None
 
@@ -245,7 +252,7 @@ class SamplesPublic(BaseModel):
 class ReviewItemPublic(BaseModel):
     id: str
     created_at: datetime
-    source: str = Field(description="check, live (a doubtful recommendation) or feedback.")
+    source: ReviewSource = Field(description="check, live (a doubtful recommendation) or feedback.")
     priority: int
     uncertainty: float = Field(
         description="How strongly the item was flagged, which orders items of one priority: the"
@@ -260,7 +267,7 @@ class ReviewItemPublic(BaseModel):
     reasons: list[dict[str, Any]] = Field(description="The failing checks or the trigger.")
     suggestion: dict[str, Any] | None = Field(description="The refiner's proposal, if any.")
     round: int
-    status: str
+    status: ReviewStatus
     claimed_by: str | None
     lease_expires_at: datetime | None
     sample: SamplePublic | None
@@ -273,7 +280,7 @@ class ReviewQueuePublic(BaseModel):
 
 
 class FeedbackNoteCreate(Strict):
-    criterion: Criterion
+    criterion: FeedbackCriterion
     note: str = Field(min_length=1, max_length=2000)
 
 
@@ -302,7 +309,6 @@ class VerdictPublic(BaseModel):
     )
 
 
-ReviewSource = Literal["check", "live", "feedback"]
 QueueSort = Literal["priority", "margin"]
 
 
@@ -312,7 +318,7 @@ class ReviewGroupPublic(BaseModel):
     )
     object_id: str | None
     cells: list[str] = Field(description="The cells its views came from (live and feedback).")
-    sources: list[str]
+    sources: list[ReviewSource]
     criteria: list[str] = Field(description="The failing checks and triggers of its views.")
     priority: int
     margin: float | None = Field(
@@ -365,13 +371,13 @@ class BulkAcceptPublic(BaseModel):
 
 
 class RetrainCreate(Strict):
-    kind: Literal["incremental", "full"] = "incremental"
+    kind: RetrainKind = RetrainKind.INCREMENTAL
 
 
 class RetrainJobPublic(BaseModel):
     id: str
-    kind: str
-    status: str = Field(
+    kind: RetrainKind
+    status: RetrainStatus = Field(
         description="queued (waiting for scanhd worker), running, promoted, rejected, skipped, "
         "failed or abandoned (its worker died; the report's ``abandoned`` says when and why, "
         "``retried_by`` which job runs it again)."

@@ -24,6 +24,7 @@ from flywheel.review.store_checks import StoreChecker
 from flywheel.store import samples
 from flywheel.store.database import make_engine, session_factory, sqlite_url, transaction, upgrade
 from flywheel.store.photo_directory import DirectoryPhotoStore
+from flywheel.store.vocabulary import Provenance, SampleStatus
 from scanhd.encoders import build_encoder
 from scanhd.profile import load_profile
 from tests.photos import encoded
@@ -56,7 +57,7 @@ def fill_store(url: str, data_dir: Path) -> None:
                         instruction="check the solder joints up close",
                         photo_sha256=photos.put(session, encoded("PNG", seed=index)),
                         parameters=dict(LEVELS),
-                        provenance="import",
+                        provenance=Provenance.IMPORT,
                         key=f"k{index:04d}",
                     ),
                     actor="benchmark",
@@ -66,7 +67,11 @@ def fill_store(url: str, data_dir: Path) -> None:
                     route_checked(session, sample, [FAILING], actor="benchmark")
                 else:
                     samples.set_status(
-                        session, sample, "canonical", actor="benchmark", reason="benchmark"
+                        session,
+                        sample,
+                        SampleStatus.CANONICAL,
+                        actor="benchmark",
+                        reason="benchmark",
                     )
         StoreChecker(sessions, build_encoder("lite"), load_profile(), photos).update_reference()
     finally:

@@ -19,10 +19,11 @@ from flywheel.store import samples
 from flywheel.store.database import transaction
 from flywheel.store.models import Contribution, Sample
 from flywheel.store.photos import PhotoStore
+from flywheel.store.vocabulary import ContributionAction, Provenance, Split
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.dataset import Dataset
-from scanhd.encoders.base import FloatArray
 from scanhd.images import read_image_bytes
-from scanhd.splits import IntArray, key_split
+from scanhd.splits import key_split
 
 CheckBatch = Callable[[Sequence[Sample], FloatArray], list[list[dict[str, Any]]]]
 """Consistency checks over stored samples and their image embeddings ``(n, d_o)``: each
@@ -53,7 +54,7 @@ def import_dataset(
     dataset: Dataset,
     image_embeddings: FloatArray,
     *,
-    provenance: str,
+    provenance: Provenance,
     actor: str,
     check: CheckBatch | None = None,
     learned_by: str | None = None,
@@ -95,7 +96,7 @@ def import_dataset(
                         "lighting": item.lighting,
                         **({} if item.size is None else {"size": item.size}),
                     },
-                    split="holdout" if item.key in holdout else "train",
+                    split=Split.HOLDOUT if item.key in holdout else Split.TRAIN,
                     image_embedding=image_embeddings[index].tobytes(),
                 ),
                 actor=actor,
@@ -104,9 +105,11 @@ def import_dataset(
             stored.append(row)
         if learned_by is not None:
             session.add_all(
-                Contribution(sample_id=row.id, model_version=learned_by, action="learned")
+                Contribution(
+                    sample_id=row.id, model_version=learned_by, action=ContributionAction.LEARNED
+                )
                 for row in stored
-                if row.split == "train"
+                if row.split == Split.TRAIN
             )
         results = check(stored, image_embeddings) if check is not None else None
         canonical = needs_review = 0
@@ -118,5 +121,5 @@ def import_dataset(
             else:
                 needs_review += 1
     return ImportSummary(
-        len(stored), canonical, needs_review, sum(r.split == "holdout" for r in stored)
+        len(stored), canonical, needs_review, sum(r.split == Split.HOLDOUT for r in stored)
     )

@@ -18,6 +18,7 @@ from flywheel.review.routing import route_checked
 from flywheel.review.verdicts import CheckSample
 from flywheel.store import samples
 from flywheel.store.models import Feedback, RecommendationRecord, ReviewItem, Sample
+from flywheel.store.vocabulary import Outcome, ReviewSource, SampleStatus
 
 
 def intake_feedback(
@@ -31,7 +32,7 @@ def intake_feedback(
     """Check a feedback triplet and route it; returns its queue item, if it got one."""
     results = check_sample(session, sample)
     trigger: list[dict[str, Any]] = []
-    if feedback.outcome != "ok":
+    if feedback.outcome != Outcome.OK:
         trigger.append(
             {"name": "outcome", "passed": False, "reason": f"the scan came out {feedback.outcome}"}
         )
@@ -49,12 +50,12 @@ def intake_feedback(
     samples.record_checks(session, sample, results)
     failing = [result for result in results if not result["passed"]]
     reason = "; ".join(item["reason"] for item in trigger)
-    samples.set_status(session, sample, "needs_review", actor=actor, reason=reason)
+    samples.set_status(session, sample, SampleStatus.NEEDS_REVIEW, actor=actor, reason=reason)
     return queue.enqueue(
         session,
-        source="feedback",
+        source=ReviewSource.FEEDBACK,
         reasons=trigger + failing,
-        uncertainty=1.0 if feedback.outcome != "ok" else 0.5,
+        uncertainty=1.0 if feedback.outcome != Outcome.OK else 0.5,
         sample_id=sample.id,
         suggestion=suggestion_for(refiner, sample, failing, outcome=feedback.outcome),
     )
@@ -71,7 +72,7 @@ def intake_recommendation(session: Session, record: RecommendationRecord) -> Rev
     )
     return queue.enqueue(
         session,
-        source="live",
+        source=ReviewSource.LIVE,
         reasons=[{"name": "review_recommended", "passed": False, "reason": reason}],
         uncertainty=record.review_uncertainty,
         recommendation_id=record.id,

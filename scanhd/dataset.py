@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from scanhd.arrays import IntArray
 from scanhd.errors import DatasetError, InstructionError, InvalidConfigurationError
 from scanhd.profile import Level, SensorProfile
 from scanhd.validation import check_instruction
@@ -98,7 +98,7 @@ class Dataset:
 
     root: Path
     samples: tuple[Sample, ...]
-    targets: NDArray[np.int64]
+    targets: IntArray
     """Level index per sample and parameter, ``(n, P)`` in profile order."""
     content_hash: str
     """sha256 of the manifest bytes: identifies the training data of a model."""
@@ -130,7 +130,7 @@ class Dataset:
                 return sample.line
         return None
 
-    def subset(self, indices: NDArray[np.int64]) -> Dataset:
+    def subset(self, indices: IntArray) -> Dataset:
         """The samples at ``indices`` (same root and hash)."""
         return Dataset(
             self.root,

@@ -8,11 +8,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from scanhd.arrays import BoolArray, IntArray
 from scanhd.profile import SensorProfile
-
-IntArray = NDArray[np.int64]
 
 
 def parameter_metrics(
@@ -61,5 +59,5 @@ def parameter_metrics(
     return result
 
 
-def _percent(mask: NDArray[np.bool_]) -> float:
+def _percent(mask: BoolArray) -> float:
     return 100.0 * float(mask.mean()) if mask.size else 0.0

@@ -15,20 +15,17 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from scanhd.arrays import BoolArray, FloatArray, IntArray
 from scanhd.errors import NotFittedError
 from scanhd.hd.configurations import ConfigurationSet
 from scanhd.hd.encoding import BindingEncoder
 from scanhd.hd.memory import AssociativeMemory
-from scanhd.hd.ops import FloatArray
 from scanhd.hd.readout import READOUTS, Readout, ReadoutMemory
 from scanhd.hyperparameters import Hyperparameters
 from scanhd.intent.annotations import Annotations
 from scanhd.intent.encoder import IntentEncoder
 from scanhd.profile import Driver, Level, SensorProfile
-
-IntArray = NDArray[np.int64]
 
 READOUT_OF_DRIVER: dict[Driver, Readout] = {
     "instruction": "instruction",
@@ -467,7 +464,7 @@ class ScanHDRecommender:
         return targets
 
 
-def margin_threshold(margins: FloatArray, correct: NDArray[np.bool_], precision: float) -> float:
+def margin_threshold(margins: FloatArray, correct: BoolArray, precision: float) -> float:
     """Smallest margin ``t`` such that predictions with margin ``>= t`` are right ``>= precision``,
     but never one that flags (margin ``< t``) a larger share than the share that is wrong.
 
@@ -484,7 +481,7 @@ def margin_threshold(margins: FloatArray, correct: NDArray[np.bool_], precision:
     return min(cap, _precise_threshold(margins, correct, precision))
 
 
-def _precise_threshold(margins: FloatArray, correct: NDArray[np.bool_], precision: float) -> float:
+def _precise_threshold(margins: FloatArray, correct: BoolArray, precision: float) -> float:
     order = np.argsort(margins)[::-1]
     sorted_margins, sorted_correct = margins[order], correct[order].astype(np.float64)
     running = np.cumsum(sorted_correct) / np.arange(1, len(order) + 1)

@@ -14,9 +14,9 @@ from functools import lru_cache
 
 import numpy as np
 
+from scanhd.arrays import FloatArray
 from scanhd.encoders.base import Encoder
 from scanhd.hd.encoding import BindingEncoder
-from scanhd.hd.ops import FloatArray
 from scanhd.intent.encoder import IntentEncoder
 from scanhd.recommender import Recommendation, ScanHDRecommender
 

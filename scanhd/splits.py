@@ -10,9 +10,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from numpy.typing import NDArray
 
-IntArray = NDArray[np.int64]
+from scanhd.arrays import IntArray
 
 
 def key_split(keys: Sequence[str], test_share: float, seed: int) -> tuple[IntArray, IntArray]:

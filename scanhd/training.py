@@ -13,8 +13,9 @@ from typing import Any
 
 import numpy as np
 
+from scanhd.arrays import FloatArray
 from scanhd.dataset import MANIFEST, Dataset
-from scanhd.encoders.base import Encoder, FloatArray
+from scanhd.encoders.base import Encoder
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.errors import DatasetError, ImageError
 from scanhd.hyperparameters import Hyperparameters

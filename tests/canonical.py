@@ -11,6 +11,7 @@ from flywheel.store import samples
 from flywheel.store.database import make_engine, session_factory, transaction
 from flywheel.store.photo_database import DatabasePhotoStore
 from flywheel.store.photos import PhotoStore
+from flywheel.store.vocabulary import Provenance, SampleStatus, Split
 from scanhd.profile import SensorProfile
 
 INSTRUCTION = "check the solder joints up close"
@@ -28,7 +29,7 @@ def add_canonical_samples(
     photos: PhotoStore,
     images: Sequence[bytes],
     *,
-    split: str = "train",
+    split: Split = Split.TRAIN,
     key_prefix: str = "k",
 ) -> None:
     """One canonical sample of each image, under keys ``<key_prefix><index>``."""
@@ -39,17 +40,17 @@ def add_canonical_samples(
                 instruction=INSTRUCTION,
                 photo_sha256=photos.put(session, data),
                 parameters=dict(PARAMETERS),
-                provenance="import",
+                provenance=Provenance.IMPORT,
                 key=f"{key_prefix}{index}",
                 split=split,
             ),
             actor="test",
             reason="test",
         )
-        samples.set_status(session, row, "canonical", actor="test", reason="test")
+        samples.set_status(session, row, SampleStatus.CANONICAL, actor="test", reason="test")
 
 
-def add_canonical_samples_at(url: str, photos: Sequence[Path], split: str) -> None:
+def add_canonical_samples_at(url: str, photos: Sequence[Path], split: Split) -> None:
     """:func:`add_canonical_samples` of ``photos`` into the database at ``url``, with the
     photos in the database (as replicas on PostgreSQL keep them), under keys ``<split>-<i>``."""
     engine = make_engine(url)

@@ -24,7 +24,6 @@ from app.schemas import (
     QueueSort,
     ReviewGroupPublic,
     ReviewGroupsPublic,
-    ReviewSource,
 )
 from app.state import ServiceState
 from flywheel.review import groups
@@ -33,6 +32,7 @@ from flywheel.store.database import transaction
 from flywheel.store.keys import Caller
 from flywheel.store.models import utc_now
 from flywheel.store.review_items import ItemRows, items_rows
+from flywheel.store.vocabulary import ReviewSource
 
 router = APIRouter(prefix="/v1/review/groups", tags=["review"])
 

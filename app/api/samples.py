@@ -13,11 +13,9 @@ from app.photo_response import photo_response
 from app.public import sample_detail, sample_public
 from app.schemas import MAX_OFFSET, SampleDetail, SamplesPublic
 from flywheel.store import samples
+from flywheel.store.vocabulary import Provenance, SampleStatus
 
 router = APIRouter(prefix="/v1/samples", tags=["samples"])
-
-Status = Annotated[str | None, Query(pattern="^(candidate|needs_review|canonical|rejected)$")]
-Provenance = Annotated[str | None, Query(pattern="^(world|import|feedback|review)$")]
 
 
 @router.get(
@@ -29,8 +27,8 @@ Provenance = Annotated[str | None, Query(pattern="^(world|import|feedback|review
 def list_samples(
     session: SessionDep,
     caller: ReviewerCaller,
-    status: Status = None,
-    provenance: Provenance = None,
+    status: SampleStatus | None = None,
+    provenance: Provenance | None = None,
     key: Annotated[str | None, Query(max_length=200)] = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,

@@ -19,6 +19,7 @@ from flywheel.review.store_checks import StoreChecker
 from flywheel.store import samples
 from flywheel.store.models import Sample
 from flywheel.store.photos import EXTENSIONS
+from flywheel.store.vocabulary import Provenance, RetrainKind
 from scanhd.dataset import MANIFEST, SLOT_FIELDS, read_dataset
 from scanhd.encoders import build_encoder
 from scanhd.encoders.cache import EmbeddingCache
@@ -38,7 +39,10 @@ def add_flywheel_commands(commands: Any) -> None:
     )
     importing.add_argument("--data", required=True, type=Path, help="data directory")
     importing.add_argument(
-        "--provenance", choices=("import", "world"), default="import", help="where it comes from"
+        "--provenance",
+        choices=[Provenance.IMPORT.value, Provenance.WORLD.value],
+        default=Provenance.IMPORT.value,
+        help="where it comes from",
     )
     importing.add_argument("--quiet", action="store_true", help="no progress bars")
     importing.set_defaults(handler=_import)
@@ -60,7 +64,9 @@ def _retrain(arguments: argparse.Namespace) -> None:
             build_photo_store(settings, sessions.kw["bind"]),
             settings.retrain_policy(),
         )
-        job = retrainer.run("full" if arguments.full else "incremental", "command line")
+        job = retrainer.run(
+            RetrainKind.FULL if arguments.full else RetrainKind.INCREMENTAL, "command line"
+        )
     print(json.dumps({"job": job.id, "status": job.status, **job.report}, indent=2))
 
 
@@ -133,7 +139,7 @@ def _import(arguments: argparse.Namespace) -> None:
             photos,
             dataset,
             images,
-            provenance=arguments.provenance,
+            provenance=Provenance(arguments.provenance),
             actor="command line",
             check=checker.check_batch,
             progress=not arguments.quiet,

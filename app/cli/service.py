@@ -24,6 +24,7 @@ from flywheel.store.database import (
     transaction,
     upgrade,
 )
+from flywheel.store.vocabulary import Role
 from scanhd.errors import ScanHDError
 
 
@@ -76,7 +77,7 @@ def add_service_commands(commands: Any) -> None:
     api_keys = commands.add_parser("keys", help="API keys")
     key_commands = api_keys.add_subparsers(required=True, metavar="ACTION")
     create = key_commands.add_parser("create", help="create a key and print it once")
-    create.add_argument("--role", required=True, choices=keys.ROLES)
+    create.add_argument("--role", required=True, choices=[role.value for role in Role])
     create.add_argument("--name", required=True, help="who or what uses the key")
     create.add_argument(
         "--all-cells",
@@ -157,7 +158,7 @@ def _db_upgrade(arguments: argparse.Namespace) -> None:
 def _keys_create(arguments: argparse.Namespace) -> None:
     def create(session: Session) -> str:
         row, plain = keys.create_key(
-            session, arguments.role, arguments.name, sees_all_cells=arguments.all_cells
+            session, Role(arguments.role), arguments.name, sees_all_cells=arguments.all_cells
         )
         scope = ", every cell's recommendations" if row.sees_all_cells else ""
         return (

@@ -42,17 +42,17 @@ from app.web.review_view import (
 )
 from flywheel.errors import AuthenticationError, PermissionDeniedError
 from flywheel.review import groups, queue
-from flywheel.review.verdicts import CRITERIA
 from flywheel.store.database import transaction
 from flywheel.store.keys import Caller
 from flywheel.store.models import Sample, Verdict
 from flywheel.store.review_items import item_rows, items_rows, last_group_decisions, last_verdict
+from flywheel.store.vocabulary import FeedbackCriterion
 from scanhd.errors import ScanHDError
 
 PACKAGE = Path(__file__).resolve().parent
 templates = Jinja2Templates(directory=PACKAGE / "templates")
 templates.env.globals.update(
-    criteria=CRITERIA, parameter_field=PARAMETER_FIELD, view_field=VIEW_FIELD
+    criteria=tuple(FeedbackCriterion), parameter_field=PARAMETER_FIELD, view_field=VIEW_FIELD
 )
 
 

@@ -17,10 +17,11 @@ from app.deps import SessionDep
 from flywheel.errors import AuthenticationError, PermissionDeniedError
 from flywheel.store.keys import Caller, authenticate, require_role
 from flywheel.store.review_sessions import close_session, open_session, session_caller
+from flywheel.store.vocabulary import Role
 
 COOKIE = "scanhd_review_session"
 COOKIE_PATH = "/review"
-PAGE_ROLES = ("reviewer",)  # admins are admitted too
+PAGE_ROLES = (Role.REVIEWER,)  # admins are admitted too
 
 
 class SignInRequired(Exception):  # noqa: N818 (a redirect, not an error)

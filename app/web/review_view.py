@@ -15,6 +15,7 @@ from flywheel.review.verdicts import FeedbackNote, VerdictInput, ViewVerdict, re
 from flywheel.store.keys import Caller
 from flywheel.store.models import utc_now
 from flywheel.store.review_items import ItemRows, items_rows
+from flywheel.store.vocabulary import Decision, FeedbackCriterion, ReviewStatus
 from scanhd.profile import Level, ParameterSpec, SensorProfile
 
 PARAMETER_FIELD = "parameter."
@@ -71,7 +72,7 @@ def item_view(rows: ItemRows, profile: SensorProfile, caller: Caller) -> ItemVie
     ]
     item = rows.item
     held = (
-        item.status == "claimed"
+        item.status == ReviewStatus.CLAIMED
         and item.claimed_by == caller.name
         and (item.lease_expires_at is None or item.lease_expires_at > utc_now())
     )
@@ -122,8 +123,8 @@ def verdict_from_form(
     """
     decision = form.get("decision", "")
     note = form.get("note", "").strip()
-    feedback = (FeedbackNote(form.get("criterion", "other"), note),) if note else ()
-    if decision != "revise":
+    feedback = (FeedbackNote(form.get("criterion", FeedbackCriterion.OTHER), note),) if note else ()
+    if decision != Decision.REVISE:
         return VerdictInput(decision=decision, feedback=feedback)
     current = current_parameters(rows)
     chosen = {

@@ -9,8 +9,8 @@ from datetime import datetime
 from markupsafe import Markup
 
 from app.web.charts import Series, bar_chart, line_chart
-from flywheel.review.verdicts import DECISIONS
 from flywheel.store.stats import FlywheelStats
+from flywheel.store.vocabulary import Decision
 
 NONE = "n/a"
 """A table cell without a figure."""
@@ -59,7 +59,7 @@ def _queue(stats: FlywheelStats) -> Figure:
 
 def _verdicts(stats: FlywheelStats) -> Figure:
     seen = {decision for point in stats.queue for decision in point.verdicts}
-    decisions = [*DECISIONS, *sorted(seen - set(DECISIONS))]
+    decisions = [*Decision, *sorted(seen - set(Decision))]
     columns = [f"{stats.step.title()} (UTC)", *(d.title() for d in decisions)]
     if not seen:
         return Figure(None, columns, [])

@@ -14,7 +14,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from numpy.typing import NDArray
 
 from flywheel.checks.appearance import Belief, Vocabulary, check_appearance
 from flywheel.checks.confident import Probabilities, class_thresholds, fit_temperature, softmax
@@ -30,14 +29,12 @@ from flywheel.checks.pooling import group_mean
 from flywheel.checks.recognition import ObjectRecogniser, out_of_fold_probabilities
 from flywheel.checks.results import CheckResult, Criterion, SampleReport
 from flywheel.checks.triplets import Embeddings, Triplet
-from scanhd.encoders.base import FloatArray
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.errors import InvalidConfigurationError
 from scanhd.profile import Level, SensorProfile
 from scanhd.recommender import ScanHDRecommender
 from scanhd.splits import key_folds
 from scanhd.training import TrainingConfig
-
-IntArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True)

@@ -11,12 +11,10 @@ probability minus the best other level's, most negative first.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
-from scanhd.encoders.base import FloatArray
+from scanhd.arrays import Float64Array, FloatArray, IntArray
 
-Probabilities = NDArray[np.float64]
-IntArray = NDArray[np.int64]
+Probabilities = Float64Array
 
 _TEMPERATURES = np.geomspace(1e-3, 1.0, 61)
 
@@ -50,7 +48,7 @@ def fit_temperature(blocks: list[FloatArray], targets: IntArray) -> float:
     return float(_TEMPERATURES[int(np.argmin(losses))])
 
 
-def class_thresholds(probabilities: Probabilities, labels: IntArray) -> NDArray[np.float64]:
+def class_thresholds(probabilities: Probabilities, labels: IntArray) -> Float64Array:
     """Mean self-confidence per level ``(k,)``; a level nobody is labelled with gets inf."""
     thresholds = np.full(probabilities.shape[1], np.inf)
     for level in range(probabilities.shape[1]):
@@ -60,18 +58,18 @@ def class_thresholds(probabilities: Probabilities, labels: IntArray) -> NDArray[
     return thresholds
 
 
-def confident_levels(probabilities: Probabilities, thresholds: NDArray[np.float64]) -> IntArray:
+def confident_levels(probabilities: Probabilities, thresholds: Float64Array) -> IntArray:
     """The likeliest level at or above its threshold per row ``(n,)``, -1 where none is."""
     above = probabilities >= thresholds[None, :]
     masked = np.where(above, probabilities, -1.0)
     return np.where(above.any(axis=1), masked.argmax(axis=1), -1).astype(np.int64)
 
 
-def normalised_margin(probabilities: Probabilities, labels: IntArray) -> NDArray[np.float64]:
+def normalised_margin(probabilities: Probabilities, labels: IntArray) -> Float64Array:
     """``p(label) - max p(other)`` per row ``(n,)``: negative when another level is likelier."""
     rows = np.arange(len(labels))
     own = probabilities[rows, labels]
     others = probabilities.copy()
     others[rows, labels] = -np.inf
-    margin: NDArray[np.float64] = own - others.max(axis=1)
+    margin: Float64Array = own - others.max(axis=1)
     return margin

@@ -24,14 +24,13 @@ from collections.abc import Hashable, Sequence
 from dataclasses import replace
 
 import numpy as np
-from numpy.typing import NDArray
 
 from flywheel.checks.confident import Probabilities, confident_levels, normalised_margin
 from flywheel.checks.results import CheckResult, Criterion
+from scanhd.arrays import BoolArray, Float64Array, IntArray
 from scanhd.profile import SensorProfile
 
 NAME = Criterion.LABEL_ERROR
-IntArray = NDArray[np.int64]
 CONFIDENT = "held-out memories confidently disagree"
 POSSIBLE = "possible label issue"
 """The causes of the ranked candidates: failing ones, and those that pass with their rank."""
@@ -41,7 +40,7 @@ def check_label_errors(
     profile: SensorProfile,
     probabilities: Sequence[Probabilities],
     labels: IntArray,
-    thresholds: Sequence[NDArray[np.float64]],
+    thresholds: Sequence[Float64Array],
     groups: Sequence[Hashable],
     min_confidence: float,
 ) -> list[CheckResult]:
@@ -61,13 +60,13 @@ def check_label_errors(
     margins = np.stack(
         [normalised_margin(block, safe[:, k]) for k, block in enumerate(probabilities)], axis=1
     )
-    candidate: NDArray[np.bool_] = valid[:, None] & (suggested >= 0) & (suggested != safe)
+    candidate: BoolArray = valid[:, None] & (suggested >= 0) & (suggested != safe)
     rows = np.arange(n)
     support = np.stack(
         [block[rows, np.maximum(suggested[:, k], 0)] for k, block in enumerate(probabilities)],
         axis=1,
     )
-    confident: NDArray[np.bool_] = candidate & (support >= min_confidence)
+    confident: BoolArray = candidate & (support >= min_confidence)
     score = np.where(candidate, margins, np.inf).min(axis=1)
     ranks, ranked = _ranks(score, np.asarray(candidate.any(axis=1), dtype=np.bool_), groups)
     results = []
@@ -148,7 +147,7 @@ def _disagreement(
 
 
 def _ranks(
-    score: NDArray[np.float64], is_candidate: NDArray[np.bool_], groups: Sequence[Hashable]
+    score: Float64Array, is_candidate: BoolArray, groups: Sequence[Hashable]
 ) -> tuple[IntArray, int]:
     """Rank of every candidate row's group by score (1 = likeliest error) and group count.
 

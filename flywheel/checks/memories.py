@@ -10,15 +10,12 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
-from numpy.typing import NDArray
 
 from flywheel.checks.triplets import Embeddings
-from scanhd.encoders.base import FloatArray
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.profile import SensorProfile
 from scanhd.recommender import ScanHDRecommender
 from scanhd.training import TrainingConfig
-
-IntArray = NDArray[np.int64]
 
 
 def out_of_fold_scores(

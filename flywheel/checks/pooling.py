@@ -5,10 +5,11 @@ from __future__ import annotations
 from collections.abc import Hashable, Sequence
 
 import numpy as np
-from numpy.typing import NDArray
+
+from scanhd.arrays import Float64Array
 
 
-def group_mean(values: NDArray[np.float64], groups: Sequence[Hashable]) -> NDArray[np.float64]:
+def group_mean(values: Float64Array, groups: Sequence[Hashable]) -> Float64Array:
     """Each row replaced by the mean of the rows of its group: ``(n, ...)`` -> ``(n, ...)``.
 
     The views of one key show one instance under one label, so their evidence is pooled before

@@ -14,14 +14,12 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import NDArray
 
-from scanhd.encoders.base import FloatArray
+from flywheel.checks.confident import Probabilities
+from scanhd.arrays import FloatArray, IntArray
 
 if TYPE_CHECKING:
     from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
-
-Probabilities = NDArray[np.float64]
 
 
 class ObjectRecogniser:
@@ -31,7 +29,7 @@ class ObjectRecogniser:
         self.labels: tuple[str, ...] = tuple(sorted(set(labels)))
         """Every object label the recogniser may answer, in column order."""
         self._model: LinearDiscriminantAnalysis | None = None
-        self._columns: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
+        self._columns: IntArray = np.zeros(0, dtype=np.int64)
 
     def fit(self, images: FloatArray, labels: Sequence[str]) -> ObjectRecogniser:
         """Learn from ``(n, d_o)`` embeddings and their ``n`` labels (a subset of ``labels``)."""
@@ -64,7 +62,7 @@ class ObjectRecogniser:
 
 
 def out_of_fold_probabilities(
-    images: FloatArray, labels: Sequence[str | None], folds: NDArray[np.int64]
+    images: FloatArray, labels: Sequence[str | None], folds: IntArray
 ) -> tuple[tuple[str, ...], Probabilities]:
     """Label columns and ``(n, L)`` probabilities, each row from a fit without its fold.
 

@@ -15,10 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.dataset import FIELDS, MANIFEST, OPTIONAL_FIELDS, parse_record
-from scanhd.encoders.base import FloatArray
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.errors import DatasetError, ImageError, InstructionError
 from scanhd.validation import check_instruction
@@ -66,7 +65,7 @@ class Embeddings:
     def __len__(self) -> int:
         return len(self.images)
 
-    def rows(self, indices: Sequence[int] | NDArray[np.int64]) -> Embeddings:
+    def rows(self, indices: Sequence[int] | IntArray) -> Embeddings:
         """The embeddings of the triplets at ``indices``."""
         chosen = np.asarray(indices, dtype=np.int64)
         return Embeddings(self.images[chosen], self.texts[chosen])

@@ -34,14 +34,8 @@ from flywheel.labelstudio.config import (
 )
 from flywheel.labelstudio.items import subject_of
 from flywheel.review import queue
-from flywheel.review.verdicts import (
-    CRITERIA,
-    DECISIONS,
-    CheckSample,
-    FeedbackNote,
-    VerdictInput,
-    decide,
-)
+from flywheel.review.verdicts import CheckSample, FeedbackNote, VerdictInput, decide
+from flywheel.store.vocabulary import Decision, FeedbackCriterion
 from scanhd.errors import ScanHDError
 from scanhd.profile import Level, ParameterSpec, SensorProfile
 
@@ -77,7 +71,7 @@ class ImportPlan:
     @property
     def revisions(self) -> int:
         """Verdicts that go through the consistency checks (which need a fitted reference)."""
-        return sum(verdict.decision == "revise" for _, verdict in self.verdicts)
+        return sum(verdict.decision == Decision.REVISE for _, verdict in self.verdicts)
 
 
 @dataclass(frozen=True)
@@ -252,10 +246,14 @@ def _read_task(
         for spec in profile.parameters
         if spec.name in values
     }
-    decision = _one_of(values.get(DECISION), DECISIONS, "decision", name)
-    criterion = _one_of(values.get(CRITERION), CRITERIA, "criterion", name)
+    decision = _one_of(values.get(DECISION), tuple(Decision), "decision", name)
+    criterion = _one_of(values.get(CRITERION), tuple(FeedbackCriterion), "criterion", name)
     note = values.get(NOTE)
-    feedback = (FeedbackNote(criterion or "other", note or ""),) if criterion or note else ()
+    feedback = (
+        (FeedbackNote(criterion or FeedbackCriterion.OTHER, note or ""),)
+        if criterion or note
+        else ()
+    )
     return Annotated(
         task=name,
         item_id=item_id,
@@ -369,8 +367,8 @@ def _verdict(session: Session, entry: Annotated, profile: SensorProfile) -> Verd
         subject = subject_of(session, queue.get_item(session, entry.item_id))
     except ScanHDError as exc:
         raise AnnotationFileError(f"{entry.task}: {exc}") from exc
-    if entry.decision == "reject":
-        return VerdictInput("reject", feedback=entry.feedback)
+    if entry.decision == Decision.REJECT:
+        return VerdictInput(Decision.REJECT, feedback=entry.feedback)
     missing = [name for name in profile.names if name not in entry.choices]
     if missing:
         raise AnnotationFileError(f"{entry.task}: no level chosen for {', '.join(missing)}")
@@ -378,18 +376,18 @@ def _verdict(session: Session, entry: Annotated, profile: SensorProfile) -> Verd
         name for name in profile.names if entry.choices[name] != subject.parameters.get(name)
     )
     instruction = entry.instruction if entry.instruction != subject.instruction else None
-    decision = entry.decision or ("revise" if changed or instruction else "accept")
-    if decision == "accept" and (changed or instruction):
+    decision = entry.decision or (Decision.REVISE if changed or instruction else Decision.ACCEPT)
+    if decision == Decision.ACCEPT and (changed or instruction):
         what = ", ".join(changed + (["the instruction"] if instruction else []))
         raise AnnotationFileError(
             f"{entry.task}: decision 'accept' but {what} changed; choose revise or no decision"
         )
-    if decision == "revise" and not (changed or instruction):
+    if decision == Decision.REVISE and not (changed or instruction):
         raise AnnotationFileError(f"{entry.task}: decision 'revise' but nothing was corrected")
-    if decision == "accept":
-        return VerdictInput("accept", feedback=entry.feedback)
+    if decision == Decision.ACCEPT:
+        return VerdictInput(Decision.ACCEPT, feedback=entry.feedback)
     return VerdictInput(
-        "revise",
+        Decision.REVISE,
         parameters=dict(entry.choices) if changed else None,
         instruction=instruction,
         feedback=entry.feedback,

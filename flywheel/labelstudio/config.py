@@ -9,7 +9,7 @@ from __future__ import annotations
 from xml.etree.ElementTree import Element, SubElement, indent, tostring
 
 from flywheel.errors import InvalidInputError
-from flywheel.review.verdicts import CRITERIA, DECISIONS
+from flywheel.store.vocabulary import Decision, FeedbackCriterion
 from scanhd.profile import SensorProfile
 
 IMAGE = "photo"
@@ -55,11 +55,11 @@ def labelling_config(profile: SensorProfile) -> str:
         SubElement(view, "Header", value=f"{spec.label}{unit}")
         _choices(view, spec.name, spec.keys, required=True)
     SubElement(view, "Header", value="Decision (leave empty: accept if unchanged, else revise)")
-    _choices(view, DECISION, DECISIONS)
+    _choices(view, DECISION, tuple(Decision))
     SubElement(view, "Header", value="Corrected instruction (only to change it)")
     _textarea(view, CORRECTED_INSTRUCTION, rows=2)
     SubElement(view, "Header", value="Feedback: which criterion was wrong, and a note")
-    _choices(view, CRITERION, CRITERIA)
+    _choices(view, CRITERION, tuple(FeedbackCriterion))
     _textarea(view, NOTE, rows=3)
     indent(view)
     return tostring(view, encoding="unicode") + "\n"

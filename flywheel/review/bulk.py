@@ -23,6 +23,7 @@ from flywheel.review.verdicts import (
     decide_group,
 )
 from flywheel.store.database import transaction
+from flywheel.store.vocabulary import Decision
 from scanhd.profile import SensorProfile
 
 
@@ -51,7 +52,7 @@ def accept_selection(
         raise InvalidInputError(
             "a bulk accept needs a filter: source, criterion, object_id or cell_id", "filter"
         )
-    verdict = VerdictInput("accept", feedback=feedback)
+    verdict = VerdictInput(Decision.ACCEPT, feedback=feedback)
     with sessions() as session:
         keys = [group.key for group in groups.list_groups(session, selection, limit=None).groups]
     outcome = BulkOutcome()

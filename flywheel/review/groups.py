@@ -21,6 +21,7 @@ from flywheel.errors import ConflictError, InvalidInputError, NotFoundError
 from flywheel.review.margins import item_margin
 from flywheel.review.queue import DEFAULT_LEASE, available
 from flywheel.store.models import Feedback, RecommendationRecord, ReviewItem, Sample, utc_now
+from flywheel.store.vocabulary import ReviewSource, ReviewStatus
 
 SORTS = ("priority", "margin")
 """``priority``: most urgent source and most failing checks first; ``margin``: the views the
@@ -77,7 +78,7 @@ class ReviewGroup:
         return (closest is None, closest.margin if closest is not None else 0.0)
 
     @property
-    def sources(self) -> frozenset[str]:
+    def sources(self) -> frozenset[ReviewSource]:
         return frozenset(item.source for item in self.items)
 
     @property
@@ -149,7 +150,7 @@ def undecided_groups(session: Session, key: str | None = None) -> list[ReviewGro
         .outerjoin(live, live.id == ReviewItem.recommendation_id)
         .outerjoin(Feedback, Feedback.sample_id == ReviewItem.sample_id)
         .outerjoin(answered, answered.id == Feedback.recommendation_id)
-        .where(ReviewItem.status != "done")
+        .where(ReviewItem.status != ReviewStatus.DONE)
         .order_by(ReviewItem.created_at, ReviewItem.id)
         # The conditional updates bypass the session: read the rows as the database has them.
         .execution_options(populate_existing=True)
@@ -198,10 +199,10 @@ def claim_group(
             ReviewItem.group_key == key,
             or_(
                 available(now),
-                and_(ReviewItem.status == "claimed", ReviewItem.claimed_by == reviewer),
+                and_(ReviewItem.status == ReviewStatus.CLAIMED, ReviewItem.claimed_by == reviewer),
             ),
         )
-        .values(status="claimed", claimed_by=reviewer, lease_expires_at=now + lease)
+        .values(status=ReviewStatus.CLAIMED, claimed_by=reviewer, lease_expires_at=now + lease)
         .execution_options(synchronize_session=False)
     )
     group = get_group(session, key)
@@ -217,10 +218,10 @@ def release_group(session: Session, key: str, reviewer: str) -> ReviewGroup:
         update(ReviewItem)
         .where(
             ReviewItem.group_key == key,
-            ReviewItem.status == "claimed",
+            ReviewItem.status == ReviewStatus.CLAIMED,
             ReviewItem.claimed_by == reviewer,
         )
-        .values(status="open", claimed_by=None, lease_expires_at=None)
+        .values(status=ReviewStatus.OPEN, claimed_by=None, lease_expires_at=None)
         .returning(ReviewItem.id)
         .execution_options(synchronize_session=False)
     ).all()
@@ -242,11 +243,11 @@ def settle_group(session: Session, key: str, reviewer: str) -> list[ReviewItem]:
         update(ReviewItem)
         .where(
             ReviewItem.group_key == key,
-            ReviewItem.status == "claimed",
+            ReviewItem.status == ReviewStatus.CLAIMED,
             ReviewItem.claimed_by == reviewer,
             ReviewItem.lease_expires_at >= now,
         )
-        .values(status="done", closed_at=now, lease_expires_at=None)
+        .values(status=ReviewStatus.DONE, closed_at=now, lease_expires_at=None)
         .returning(ReviewItem.id)
         .execution_options(synchronize_session=False)
     ).all()
@@ -262,7 +263,7 @@ def _lock(session: Session, key: str) -> None:
     writers take the whole database)."""
     session.execute(
         select(ReviewItem.id)
-        .where(ReviewItem.group_key == key, ReviewItem.status != "done")
+        .where(ReviewItem.group_key == key, ReviewItem.status != ReviewStatus.DONE)
         .order_by(ReviewItem.id)
         .with_for_update()
     ).all()
@@ -285,7 +286,7 @@ def _ever_queued(session: Session, key: str) -> bool:
 
 def _held(item: ReviewItem, now: datetime) -> bool:
     expires = item.lease_expires_at
-    return item.status == "claimed" and expires is not None and expires >= now
+    return item.status == ReviewStatus.CLAIMED and expires is not None and expires >= now
 
 
 def keys_of(session: Session, item_ids: Iterable[str]) -> dict[str, str]:

@@ -31,6 +31,7 @@ from flywheel.errors import ConflictError
 from flywheel.intake import intake_recommendation
 from flywheel.store import leases
 from flywheel.store.models import RecommendationRecord, ReviewItem
+from flywheel.store.vocabulary import ReviewSource, Triage
 
 WINDOW = timedelta(minutes=5)
 """How long flagged answers gather before the least certain of them are queued: short enough
@@ -40,11 +41,6 @@ LEASE = "live-review-triage"
 LEASE_TTL = timedelta(minutes=2)
 CHUNK = 500
 """Ids per ``IN`` list (SQLite's bound-parameter limit)."""
-
-PENDING = "pending"
-QUEUED = "queued"
-BUDGET = "budget"
-DUPLICATE = "duplicate"
 
 
 @dataclass(frozen=True)
@@ -67,12 +63,12 @@ def window_start(at: datetime) -> datetime:
 
 def triage(
     sessions: sessionmaker[Session], *, per_hour: int, now: datetime, holder: str
-) -> Counter[str]:
+) -> Counter[Triage]:
     """Decide the pending answers of every window closed by ``now``; the decisions by kind.
 
     Nothing is decided (an empty count) while another run holds the lease.
     """
-    decided: Counter[str] = Counter()
+    decided: Counter[Triage] = Counter()
     if not leases.acquire(sessions, LEASE, holder, LEASE_TTL):
         return decided
     deadline = time.monotonic() + LEASE_TTL.total_seconds() / 2
@@ -95,7 +91,8 @@ def _oldest_pending_window(
     sessions: sessionmaker[Session], after: datetime | None, before: datetime
 ) -> datetime | None:
     query = select(func.min(RecommendationRecord.created_at)).where(
-        RecommendationRecord.review_triage == PENDING, RecommendationRecord.created_at < before
+        RecommendationRecord.review_triage == Triage.PENDING,
+        RecommendationRecord.created_at < before,
     )
     if after is not None:
         query = query.where(RecommendationRecord.created_at >= after)
@@ -116,7 +113,7 @@ def _pending(sessions: sessionmaker[Session], start: datetime, end: datetime) ->
                 record.review_uncertainty,
                 record.created_at,
             ).where(
-                record.review_triage == PENDING,
+                record.review_triage == Triage.PENDING,
                 record.created_at >= start,
                 record.created_at < end,
             )
@@ -137,7 +134,7 @@ def _decide(
     start: datetime,
     answers: Sequence[Flagged],
     per_hour: int,
-) -> Counter[str]:
+) -> Counter[Triage]:
     """Queue the least certain of one cell's answers of the window at ``start``."""
     hour = start.replace(minute=0)
     try:
@@ -147,7 +144,7 @@ def _decide(
                 .select_from(RecommendationRecord)
                 .where(
                     _of_cell(cell),
-                    RecommendationRecord.review_triage == QUEUED,
+                    RecommendationRecord.review_triage == Triage.QUEUED,
                     RecommendationRecord.created_at >= hour,
                     RecommendationRecord.created_at < start,
                 )
@@ -155,20 +152,20 @@ def _decide(
             windows_left = WINDOWS_PER_HOUR - start.minute // 5
             allowance = -(-max(per_hour - (spent or 0), 0) // windows_left)
             seen = _pairs_with_live_items(session, {answer.photo_sha256 for answer in answers})
-            decisions: dict[str, str] = {}
+            decisions: dict[str, Triage] = {}
             for answer in sorted(answers, key=lambda a: (-a.uncertainty, a.created_at, a.id)):
                 if answer.pair in seen:
-                    decisions[answer.id] = DUPLICATE
+                    decisions[answer.id] = Triage.DUPLICATE
                     continue
                 seen.add(answer.pair)
                 if allowance > 0:
-                    decisions[answer.id] = QUEUED
+                    decisions[answer.id] = Triage.QUEUED
                     allowance -= 1
                 else:
-                    decisions[answer.id] = BUDGET
+                    decisions[answer.id] = Triage.BUDGET
             _record(session, decisions)
             for answer_id, decision in decisions.items():
-                if decision == QUEUED:
+                if decision == Triage.QUEUED:
                     intake_recommendation(session, session.get_one(RecommendationRecord, answer_id))
     except ConflictError:
         return Counter()  # another run decided them first
@@ -186,15 +183,17 @@ def _pairs_with_live_items(session: Session, photos: set[str]) -> set[tuple[str,
         rows = session.execute(
             select(RecommendationRecord.photo_sha256, RecommendationRecord.instruction)
             .join(ReviewItem, ReviewItem.recommendation_id == RecommendationRecord.id)
-            .where(ReviewItem.source == "live", RecommendationRecord.photo_sha256.in_(chunk))
+            .where(
+                ReviewItem.source == ReviewSource.LIVE, RecommendationRecord.photo_sha256.in_(chunk)
+            )
         ).all()
         pairs.update((photo, instruction) for photo, instruction in rows)
     return pairs
 
 
-def _record(session: Session, decisions: dict[str, str]) -> None:
+def _record(session: Session, decisions: dict[str, Triage]) -> None:
     """Mark each answer with its decision, if it is still pending (else ConflictError)."""
-    by_decision: dict[str, list[str]] = defaultdict(list)
+    by_decision: dict[Triage, list[str]] = defaultdict(list)
     for answer_id, decision in decisions.items():
         by_decision[decision].append(answer_id)
     changed = 0
@@ -204,7 +203,7 @@ def _record(session: Session, decisions: dict[str, str]) -> None:
                 update(RecommendationRecord)
                 .where(
                     RecommendationRecord.id.in_(chunk),
-                    RecommendationRecord.review_triage == PENDING,
+                    RecommendationRecord.review_triage == Triage.PENDING,
                 )
                 .values(review_triage=decision)
                 .execution_options(synchronize_session=False)

@@ -17,10 +17,11 @@ from sqlalchemy.orm import Session
 
 from flywheel.errors import ConflictError, NotFoundError
 from flywheel.store.models import ReviewItem, Sample, new_id, utc_now
+from flywheel.store.vocabulary import ReviewSource, ReviewStatus
 
 DEFAULT_LEASE = timedelta(minutes=15)
 
-PRIORITY = {"feedback": 30, "check": 20, "live": 10}
+PRIORITY = {ReviewSource.FEEDBACK: 30, ReviewSource.CHECK: 20, ReviewSource.LIVE: 10}
 """Base priority by source: a scan that went wrong first, then failing checks, then doubts."""
 
 
@@ -33,7 +34,7 @@ class QueuePage:
 def enqueue(
     session: Session,
     *,
-    source: str,
+    source: ReviewSource,
     reasons: list[dict[str, Any]],
     uncertainty: float,
     sample_id: str | None = None,
@@ -46,7 +47,7 @@ def enqueue(
         raise ValueError("an item is about exactly one sample or one recommendation")
     existing = session.scalar(
         select(ReviewItem).where(
-            ReviewItem.status != "done",
+            ReviewItem.status != ReviewStatus.DONE,
             ReviewItem.sample_id == sample_id
             if sample_id is not None
             else ReviewItem.recommendation_id == recommendation_id,
@@ -69,7 +70,7 @@ def enqueue(
         reasons=reasons,
         suggestion=suggestion,
         round=round_,
-        status="open",
+        status=ReviewStatus.OPEN,
     )
     session.add(item)
     session.flush()
@@ -82,15 +83,15 @@ def _group_key(session: Session, sample_id: str | None) -> str | None:
     return sample.key if sample is not None else None
 
 
-def _priority(source: str, reasons: list[dict[str, Any]]) -> int:
+def _priority(source: ReviewSource, reasons: list[dict[str, Any]]) -> int:
     return PRIORITY[source] + len(reasons)
 
 
 def available(now: datetime) -> Any:
     """Items nobody holds: open, or claimed under a lease that has expired."""
     return or_(
-        ReviewItem.status == "open",
-        and_(ReviewItem.status == "claimed", ReviewItem.lease_expires_at < now),
+        ReviewItem.status == ReviewStatus.OPEN,
+        and_(ReviewItem.status == ReviewStatus.CLAIMED, ReviewItem.lease_expires_at < now),
     )
 
 
@@ -130,10 +131,10 @@ def claim(
             ReviewItem.id == item_id,
             or_(
                 available(now),
-                and_(ReviewItem.status == "claimed", ReviewItem.claimed_by == reviewer),
+                and_(ReviewItem.status == ReviewStatus.CLAIMED, ReviewItem.claimed_by == reviewer),
             ),
         )
-        .values(status="claimed", claimed_by=reviewer, lease_expires_at=now + lease)
+        .values(status=ReviewStatus.CLAIMED, claimed_by=reviewer, lease_expires_at=now + lease)
         .execution_options(synchronize_session=False)
     )
     return _changed(session, item_id, result, lambda item: f"is claimed by {item.claimed_by}")
@@ -142,10 +143,10 @@ def claim(
 def holding(session: Session, item_id: str, reviewer: str) -> ReviewItem:
     """The item, if ``reviewer`` holds an unexpired claim on it; else :class:`ConflictError`."""
     item = get_item(session, item_id)
-    if item.status == "done":
+    if item.status == ReviewStatus.DONE:
         raise ConflictError(f"review item {item_id} is already decided")
     expired = item.lease_expires_at is not None and item.lease_expires_at < utc_now()
-    if item.status != "claimed" or item.claimed_by != reviewer or expired:
+    if item.status != ReviewStatus.CLAIMED or item.claimed_by != reviewer or expired:
         raise ConflictError(f"review item {item_id} is not claimed by {reviewer}; claim it first")
     return item
 
@@ -163,11 +164,11 @@ def settle(session: Session, item_id: str, reviewer: str) -> ReviewItem:
         update(ReviewItem)
         .where(
             ReviewItem.id == item_id,
-            ReviewItem.status == "claimed",
+            ReviewItem.status == ReviewStatus.CLAIMED,
             ReviewItem.claimed_by == reviewer,
             ReviewItem.lease_expires_at >= now,
         )
-        .values(status="done", closed_at=now, lease_expires_at=None)
+        .values(status=ReviewStatus.DONE, closed_at=now, lease_expires_at=None)
         .execution_options(synchronize_session=False)
     )
     return _changed(
@@ -183,7 +184,7 @@ def _changed(
     item = get_item(session, item_id)
     session.refresh(item)
     if result.rowcount != 1:
-        if item.status == "done":
+        if item.status == ReviewStatus.DONE:
             raise ConflictError(f"review item {item_id} is already decided")
         raise ConflictError(f"review item {item_id} {refusal(item)}")
     return item
@@ -192,7 +193,7 @@ def _changed(
 def release(session: Session, item_id: str, reviewer: str) -> ReviewItem:
     """Give the item back to the queue (a skip)."""
     item = holding(session, item_id, reviewer)
-    item.status, item.claimed_by, item.lease_expires_at = "open", None, None
+    item.status, item.claimed_by, item.lease_expires_at = ReviewStatus.OPEN, None, None
     session.flush()
     return item
 
@@ -201,13 +202,15 @@ def depth(session: Session) -> int:
     """Items not yet decided (open or claimed)."""
     return (
         session.scalar(
-            select(func.count()).select_from(ReviewItem).where(ReviewItem.status != "done")
+            select(func.count())
+            .select_from(ReviewItem)
+            .where(ReviewItem.status != ReviewStatus.DONE)
         )
         or 0
     )
 
 
-UNDECIDED = ("open", "claimed")
+UNDECIDED = (ReviewStatus.OPEN, ReviewStatus.CLAIMED)
 
 
 def depth_by_status(session: Session) -> dict[str, int]:

@@ -10,6 +10,7 @@ from flywheel.review import queue
 from flywheel.review.refiner import Refiner, suggestion_for
 from flywheel.store import samples
 from flywheel.store.models import ReviewItem, Sample
+from flywheel.store.vocabulary import ReviewSource, SampleStatus
 
 
 def route_checked(
@@ -29,17 +30,21 @@ def route_checked(
     samples.record_checks(session, sample, results)
     failing = [result for result in results if not result["passed"]]
     if not failing:
-        samples.set_status(session, sample, "canonical", actor=actor, reason="passes every check")
+        samples.set_status(
+            session, sample, SampleStatus.CANONICAL, actor=actor, reason="passes every check"
+        )
         return None
     names = ", ".join(result["name"] for result in failing)
     if round_limit is not None and round_ >= round_limit:
         reason = f"still fails {names} after {round_} review rounds"
-        samples.set_status(session, sample, "rejected", actor=actor, reason=reason)
+        samples.set_status(session, sample, SampleStatus.REJECTED, actor=actor, reason=reason)
         return None
-    samples.set_status(session, sample, "needs_review", actor=actor, reason=f"fails {names}")
+    samples.set_status(
+        session, sample, SampleStatus.NEEDS_REVIEW, actor=actor, reason=f"fails {names}"
+    )
     return queue.enqueue(
         session,
-        source="check",
+        source=ReviewSource.CHECK,
         reasons=failing,
         uncertainty=max(float(result.get("score") or 0.0) for result in failing),
         sample_id=sample.id,

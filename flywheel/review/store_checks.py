@@ -33,7 +33,9 @@ from flywheel.store.database import transaction
 from flywheel.store.embeddings import image_embeddings, text_embeddings
 from flywheel.store.models import Sample
 from flywheel.store.photos import PhotoStore
-from scanhd.encoders.base import Encoder, FloatArray
+from flywheel.store.vocabulary import SampleStatus, Split
+from scanhd.arrays import FloatArray
+from scanhd.encoders.base import Encoder
 from scanhd.encoders.threads import background
 from scanhd.profile import SensorProfile
 
@@ -106,7 +108,7 @@ class StoreChecker:
                 rows = list(
                     session.scalars(
                         select(Sample)
-                        .where(Sample.status == "canonical", Sample.split == "train")
+                        .where(Sample.status == SampleStatus.CANONICAL, Sample.split == Split.TRAIN)
                         .order_by(Sample.id)
                     )
                 )

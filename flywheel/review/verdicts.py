@@ -19,11 +19,10 @@ from flywheel.review.refiner import Refiner
 from flywheel.review.routing import route_checked
 from flywheel.store import samples
 from flywheel.store.models import RecommendationRecord, ReviewItem, Sample, Verdict
+from flywheel.store.vocabulary import Decision, FeedbackCriterion, Provenance, SampleStatus
 from scanhd.profile import SensorProfile
 from scanhd.validation import check_instruction
 
-DECISIONS = ("accept", "revise", "reject")
-CRITERIA = ("instruction", "appearance", "cross_view", "physical", "parameters", "other")
 DEFAULT_ROUND_LIMIT = 3
 
 CheckSample = Callable[[Session, Sample], list[dict[str, Any]]]
@@ -33,12 +32,14 @@ CheckSample = Callable[[Session, Sample], list[dict[str, Any]]]
 @dataclass(frozen=True)
 class FeedbackNote:
     criterion: str
+    """A :class:`FeedbackCriterion` as given; :func:`decide` refuses any other by name."""
     note: str
 
 
 @dataclass(frozen=True)
 class VerdictInput:
     decision: str
+    """A :class:`Decision` as given; :func:`decide` refuses any other by name."""
     parameters: dict[str, Any] | None = None
     instruction: str | None = None
     feedback: tuple[FeedbackNote, ...] = ()
@@ -151,10 +152,10 @@ def _apply(
     note = "; ".join(f"{entry.criterion}: {entry.note}" for entry in verdict.feedback) or None
     reason = f"review {verdict.decision} by {reviewer}" + (f" ({note})" if note else "")
     revision_id = None
-    if verdict.decision == "accept":
-        samples.set_status(session, sample, "canonical", actor=reviewer, reason=reason)
-    elif verdict.decision == "reject":
-        samples.set_status(session, sample, "rejected", actor=reviewer, reason=reason)
+    if verdict.decision == Decision.ACCEPT:
+        samples.set_status(session, sample, SampleStatus.CANONICAL, actor=reviewer, reason=reason)
+    elif verdict.decision == Decision.REJECT:
+        samples.set_status(session, sample, SampleStatus.REJECTED, actor=reviewer, reason=reason)
     else:
         sample = samples.revise(
             session,
@@ -178,7 +179,7 @@ def _apply(
         item_id=item.id,
         sample_id=item.sample_id or (sample.id if sample is not None else None),
         reviewer=reviewer,
-        decision=verdict.decision,
+        decision=Decision(verdict.decision),
         parameters=verdict.parameters,
         instruction=verdict.instruction,
         feedback=[{"criterion": e.criterion, "note": e.note} for e in verdict.feedback],
@@ -224,7 +225,7 @@ def _subject(session: Session, item: ReviewItem, verdict: VerdictInput, reviewer
             instruction=record.instruction,
             photo_sha256=record.photo_sha256,
             parameters=recommended_levels(record),
-            provenance="review",
+            provenance=Provenance.REVIEW,
         ),
         actor=reviewer,
         reason=f"review of recommendation {record.id}",
@@ -237,15 +238,16 @@ def recommended_levels(record: RecommendationRecord) -> dict[str, Any]:
 
 
 def _validate(verdict: VerdictInput, profile: SensorProfile, field: str | None = None) -> None:
-    if verdict.decision not in DECISIONS:
-        raise InvalidInputError(f"decision must be one of {', '.join(DECISIONS)}", field)
+    if verdict.decision not in set(Decision):
+        raise InvalidInputError(f"decision must be one of {', '.join(Decision)}", field)
     for entry in verdict.feedback:
-        if entry.criterion not in CRITERIA:
+        if entry.criterion not in set(FeedbackCriterion):
             raise InvalidInputError(
-                f"feedback criterion {entry.criterion!r} is not one of {', '.join(CRITERIA)}",
+                f"feedback criterion {entry.criterion!r} is not one of "
+                + ", ".join(FeedbackCriterion),
                 field,
             )
-    if verdict.decision == "revise":
+    if verdict.decision == Decision.REVISE:
         if verdict.parameters is None and verdict.instruction is None:
             raise InvalidInputError("a revision needs corrected parameters or instruction", field)
         if verdict.parameters is not None:

@@ -9,7 +9,8 @@ from sqlalchemy.orm import Session
 
 from flywheel.store.models import Sample
 from flywheel.store.photos import PhotoStore
-from scanhd.encoders.base import Encoder, FloatArray
+from scanhd.arrays import FloatArray
+from scanhd.encoders.base import Encoder
 from scanhd.images import decode_image
 
 TEXT_CACHE_LIMIT = 50_000

@@ -26,8 +26,8 @@ from flywheel.errors import (
     PermissionDeniedError,
 )
 from flywheel.store.models import ApiKey, ReviewSession, utc_now
+from flywheel.store.vocabulary import Role
 
-ROLES = ("cell", "reviewer", "admin")
 KEY_PREFIX = "shd"
 
 
@@ -37,13 +37,13 @@ class Caller:
 
     key_id: int
     name: str
-    role: str
+    role: Role
     sees_all_cells: bool = False
 
     @property
     def recommendations_of(self) -> int | None:
         """The key whose recommendations this caller may see, or None for every key's."""
-        if self.role == "cell" and not self.sees_all_cells:
+        if self.role == Role.CELL and not self.sees_all_cells:
             return self.key_id
         return None
 
@@ -53,14 +53,14 @@ def caller_of(row: ApiKey) -> Caller:
 
 
 def create_key(
-    session: Session, role: str, name: str, *, sees_all_cells: bool = False
+    session: Session, role: Role, name: str, *, sees_all_cells: bool = False
 ) -> tuple[ApiKey, str]:
     """Add a key; returns its row and the plain key, which is shown once and never stored."""
-    if role not in ROLES:
-        raise InvalidInputError(f"unknown role {role!r}; choose one of {', '.join(ROLES)}")
+    if role not in set(Role):
+        raise InvalidInputError(f"unknown role {role!r}; choose one of {', '.join(Role)}")
     if not name.strip():
         raise InvalidInputError("a key needs a name")
-    if sees_all_cells and role != "cell":
+    if sees_all_cells and role != Role.CELL:
         raise InvalidInputError(f"only cell keys take a grant; a {role} key sees every cell")
     prefix = secrets.token_hex(6)
     plain = f"{KEY_PREFIX}_{prefix}_{secrets.token_urlsafe(20)}"
@@ -108,9 +108,9 @@ def authenticate(session: Session, plain: str | None) -> Caller:
     return caller_of(row)
 
 
-def require_role(caller: Caller, *roles: str) -> Caller:
+def require_role(caller: Caller, *roles: Role) -> Caller:
     """Admins may do everything; others only what their role allows."""
-    if caller.role != "admin" and caller.role not in roles:
+    if caller.role != Role.ADMIN and caller.role not in roles:
         raise PermissionDeniedError(
             f"key {caller.name!r} has role {caller.role}; this needs role {' or '.join(roles)}"
         )
@@ -124,7 +124,7 @@ def list_keys(session: Session) -> list[ApiKey]:
 
 def has_admin(session: Session) -> bool:
     row = session.scalar(
-        select(ApiKey.id).where(ApiKey.role == "admin", ApiKey.revoked_at.is_(None)).limit(1)
+        select(ApiKey.id).where(ApiKey.role == Role.ADMIN, ApiKey.revoked_at.is_(None)).limit(1)
     )
     return row is not None
 

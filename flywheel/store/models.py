@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import uuid
 from datetime import UTC, datetime
-from typing import Any
+from enum import StrEnum
+from typing import Any, TypeVar
 
 from sqlalchemy import (
     JSON,
@@ -27,6 +28,22 @@ from sqlalchemy import (
 )
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+from flywheel.store.vocabulary import (
+    PENDING_RETRAIN_STATUSES,
+    ContributionAction,
+    Decision,
+    Outcome,
+    Provenance,
+    RetrainKind,
+    RetrainStatus,
+    ReviewSource,
+    ReviewStatus,
+    Role,
+    SampleStatus,
+    Split,
+    Triage,
+)
 
 
 def utc_now() -> datetime:
@@ -54,6 +71,28 @@ class UTCDateTime(TypeDecorator[datetime]):
         return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
 
 
+Member = TypeVar("Member", bound=StrEnum)
+
+
+class Vocabulary(TypeDecorator[Member]):
+    """A column of one vocabulary: stored as the member's text (a plain ``VARCHAR``, so rows
+    and schema are those of a string column), read back as the member; text outside the
+    vocabulary is refused before it is written."""
+
+    impl = String
+    cache_ok = True
+
+    def __init__(self, vocabulary: type[Member], length: int) -> None:
+        super().__init__(length)
+        self.vocabulary = vocabulary
+
+    def process_bind_param(self, value: str | None, dialect: Dialect) -> str | None:
+        return None if value is None else self.vocabulary(value).value
+
+    def process_result_value(self, value: str | None, dialect: Dialect) -> Member | None:
+        return None if value is None else self.vocabulary(value)
+
+
 class Base(DeclarativeBase):
     pass
 
@@ -65,7 +104,7 @@ class ApiKey(Base):
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     name: Mapped[str] = mapped_column(String(100))
-    role: Mapped[str] = mapped_column(String(20))
+    role: Mapped[Role] = mapped_column(Vocabulary(Role, 20))
     prefix: Mapped[str] = mapped_column(String(16), unique=True)
     secret_sha256: Mapped[str] = mapped_column(String(64))
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
@@ -161,9 +200,8 @@ class RecommendationRecord(Base):
     # How far below its review thresholds the answer fell (0 when not flagged); see
     # scanhd.recommender.Recommendation.uncertainty.
     review_uncertainty: Mapped[float] = mapped_column(Float, default=0.0, server_default="0")
-    # A flagged answer waits "pending" until the live review budget (flywheel.review.live)
-    # decides: "queued", "budget" or "duplicate"; NULL when not flagged.
-    review_triage: Mapped[str | None] = mapped_column(String(20), default=None)
+    # Decided by the live review budget (flywheel.review.live); NULL when not flagged.
+    review_triage: Mapped[Triage | None] = mapped_column(Vocabulary(Triage, 20), default=None)
     latency_ms: Mapped[float] = mapped_column(Float)
 
     feedback: Mapped[list[Feedback]] = relationship(
@@ -182,7 +220,7 @@ class Feedback(Base):
     api_key_id: Mapped[int] = mapped_column(ForeignKey("api_keys.id"))
     idempotency_key: Mapped[str | None] = mapped_column(String(400), unique=True, default=None)
     parameters_used: Mapped[dict[str, Any]] = mapped_column(JSON)
-    outcome: Mapped[str] = mapped_column(String(20))
+    outcome: Mapped[Outcome] = mapped_column(Vocabulary(Outcome, 20))
     note: Mapped[str | None] = mapped_column(Text, default=None)
     disagreements: Mapped[list[Any]] = mapped_column(JSON)
     sample_id: Mapped[str] = mapped_column(ForeignKey("samples.id"))
@@ -205,16 +243,17 @@ class Sample(Base):
     photo_sha256: Mapped[str] = mapped_column(ForeignKey("photos.sha256"), index=True)
     parameters: Mapped[dict[str, Any]] = mapped_column(JSON)
     slots: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
-    provenance: Mapped[str] = mapped_column(String(20))
+    provenance: Mapped[Provenance] = mapped_column(Vocabulary(Provenance, 20))
     key: Mapped[str | None] = mapped_column(String(200), index=True, default=None)
-    status: Mapped[str] = mapped_column(String(20), index=True)
+    status: Mapped[SampleStatus] = mapped_column(Vocabulary(SampleStatus, 20), index=True)
     revises: Mapped[str | None] = mapped_column(ForeignKey("samples.id"), default=None)
     image_embedding: Mapped[bytes | None] = mapped_column(LargeBinary, default=None)
     object_id: Mapped[str | None] = mapped_column(String(100), default=None)
     # Manifest attributes beyond the triplet: category, surface, position, rotation, lighting.
     attributes: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
-    # "holdout" samples score candidate models and are never learned.
-    split: Mapped[str] = mapped_column(String(10), default="train", server_default="train")
+    split: Mapped[Split] = mapped_column(
+        Vocabulary(Split, 10), default=Split.TRAIN, server_default=Split.TRAIN.value
+    )
     checks: Mapped[list[Any] | None] = mapped_column(JSON, default=None)
 
 
@@ -246,13 +285,13 @@ class ReviewItem(Base):
     )
     # The views of one key are reviewed together: the sample's key, else the item's own id.
     group_key: Mapped[str] = mapped_column(String(200), index=True)
-    source: Mapped[str] = mapped_column(String(20))
+    source: Mapped[ReviewSource] = mapped_column(Vocabulary(ReviewSource, 20))
     priority: Mapped[int] = mapped_column(Integer, index=True)
     uncertainty: Mapped[float] = mapped_column(Float)
     reasons: Mapped[list[Any]] = mapped_column(JSON)
     suggestion: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
     round: Mapped[int] = mapped_column(Integer, default=0)
-    status: Mapped[str] = mapped_column(String(20), index=True)
+    status: Mapped[ReviewStatus] = mapped_column(Vocabulary(ReviewStatus, 20), index=True)
     claimed_by: Mapped[str | None] = mapped_column(String(100), default=None)
     lease_expires_at: Mapped[datetime | None] = mapped_column(UTCDateTime, default=None)
     closed_at: Mapped[datetime | None] = mapped_column(UTCDateTime, default=None)
@@ -268,7 +307,7 @@ class Verdict(Base):
     item_id: Mapped[str] = mapped_column(ForeignKey("review_items.id"), index=True)
     sample_id: Mapped[str | None] = mapped_column(ForeignKey("samples.id"))
     reviewer: Mapped[str] = mapped_column(String(100))
-    decision: Mapped[str] = mapped_column(String(20))
+    decision: Mapped[Decision] = mapped_column(Vocabulary(Decision, 20))
     parameters: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
     instruction: Mapped[str | None] = mapped_column(Text, default=None)
     feedback: Mapped[list[Any]] = mapped_column(JSON)
@@ -289,11 +328,11 @@ class Contribution(Base):
     model_version: Mapped[str] = mapped_column(
         ForeignKey("model_versions.version"), primary_key=True
     )
-    action: Mapped[str] = mapped_column(String(10))
+    action: Mapped[ContributionAction] = mapped_column(Vocabulary(ContributionAction, 10))
     weights: Mapped[list[Any] | None] = mapped_column(JSON, default=None)
 
 
-PENDING_RETRAIN = "status IN ('queued', 'running')"
+PENDING_RETRAIN = "status IN ({})".format(", ".join(f"'{s}'" for s in PENDING_RETRAIN_STATUSES))
 
 
 class RetrainJob(Base):
@@ -317,9 +356,9 @@ class RetrainJob(Base):
     id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
     started_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utc_now)
     finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime, default=None)
-    kind: Mapped[str] = mapped_column(String(20))
+    kind: Mapped[RetrainKind] = mapped_column(Vocabulary(RetrainKind, 20))
     started_by: Mapped[str] = mapped_column(String(100))
-    status: Mapped[str] = mapped_column(String(20), index=True)
+    status: Mapped[RetrainStatus] = mapped_column(Vocabulary(RetrainStatus, 20), index=True)
     parent_version: Mapped[str | None] = mapped_column(String(64), default=None)
     candidate_version: Mapped[str | None] = mapped_column(String(64), default=None)
     promoted: Mapped[bool] = mapped_column(Boolean, default=False)

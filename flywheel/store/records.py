@@ -16,9 +16,8 @@ from sqlalchemy.orm import Session, selectinload
 from flywheel.errors import NotFoundError
 from flywheel.store import samples
 from flywheel.store.models import Feedback, RecommendationRecord
+from flywheel.store.vocabulary import Outcome, Provenance
 from scanhd.profile import SensorProfile
-
-OUTCOMES = ("ok", "saturated", "clipped", "dropouts", "too_sparse", "other")
 
 
 def idempotency_key(key_id: int, scope: str | None, client_id: str | None) -> str | None:
@@ -56,7 +55,7 @@ def get_recommendation(
 class FeedbackInput:
     recommendation_id: str
     parameters_used: Mapping[str, Any]
-    outcome: str
+    outcome: Outcome
     note: str | None
     client_feedback_id: str | None
 
@@ -94,7 +93,7 @@ def record_feedback(
             instruction=recommendation.instruction,
             photo_sha256=recommendation.photo_sha256,
             parameters=used,
-            provenance="feedback",
+            provenance=Provenance.FEEDBACK,
         ),
         actor=actor,
         reason=f"feedback on recommendation {recommendation.id}: outcome {feedback.outcome}",

@@ -9,8 +9,9 @@ from sqlalchemy.orm import Session
 
 from flywheel.errors import NotFoundError
 from flywheel.store.models import RetrainJob, SampleEvent
+from flywheel.store.vocabulary import SampleStatus
 
-SETTLED = ("canonical", "rejected")
+SETTLED = (SampleStatus.CANONICAL, SampleStatus.REJECTED)
 """The statuses whose samples a retrain learns or unlearns."""
 
 

@@ -23,11 +23,12 @@ from flywheel.store.models import (
     utc_now,
 )
 from flywheel.store.versions import active_version
+from flywheel.store.vocabulary import ContributionAction, Decision
 
 BUCKETS = (("hour", timedelta(hours=1)), ("day", timedelta(days=1)), ("week", timedelta(weeks=1)))
 """The time steps of the series over time, the finest whose points fit :data:`MAX_POINTS`."""
 MAX_POINTS = 48
-LABEL_KEPT = "accept"
+LABEL_KEPT = Decision.ACCEPT
 """The decision that keeps the stored label: the alarm that queued the item was false."""
 
 
@@ -215,7 +216,7 @@ def _retrains(session: Session) -> list[RetrainFigures]:
                 sum(
                     1
                     for sample_id, action in actions[version].items()
-                    if action == "learned" and sample_id not in known
+                    if action == ContributionAction.LEARNED and sample_id not in known
                 ),
                 int(changes.get("learned", 0)),
                 int(changes.get("unlearned", 0)),
@@ -235,4 +236,6 @@ def _learned(
         for sample_id, action in actions.get(version, {}).items():
             latest.setdefault(sample_id, action)
         version = parents.get(version)
-    return {sample_id for sample_id, action in latest.items() if action == "learned"}
+    return {
+        sample_id for sample_id, action in latest.items() if action == ContributionAction.LEARNED
+    }

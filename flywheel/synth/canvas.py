@@ -16,9 +16,9 @@ import numpy.typing as npt
 from PIL import Image
 
 from flywheel.synth.finishes import Finish
+from scanhd.arrays import FloatArray
 
-Array = npt.NDArray[np.float32]
-Distance = Callable[[Array, Array], Array]
+Distance = Callable[[FloatArray, FloatArray], FloatArray]
 
 
 @dataclass(frozen=True)
@@ -57,7 +57,7 @@ def box(
     cos, sin = float(np.cos(angle)), float(np.sin(angle))
     corner = min(radius, half_w, half_h)
 
-    def distance(x: Array, y: Array) -> Array:
+    def distance(x: FloatArray, y: FloatArray) -> FloatArray:
         dx, dy = x - cx, y - cy
         qx = np.abs(cos * dx + sin * dy) - (half_w - corner)
         qy = np.abs(-sin * dx + cos * dy) - (half_h - corner)
@@ -73,8 +73,8 @@ def box(
 def disc(cx: float, cy: float, radius: float) -> Shape:
     """A filled circle."""
 
-    def distance(x: Array, y: Array) -> Array:
-        centre_distance: Array = np.hypot(x - cx, y - cy)
+    def distance(x: FloatArray, y: FloatArray) -> FloatArray:
+        centre_distance: FloatArray = np.hypot(x - cx, y - cy)
         return centre_distance - np.float32(radius)
 
     return Shape(distance, (cx - radius, cy - radius, cx + radius, cy + radius))
@@ -89,7 +89,7 @@ def capsule(ax: float, ay: float, bx: float, by: float, radius_a: float, radius_
     """A stroke from a to b whose half-width tapers from ``radius_a`` to ``radius_b``."""
     length_sq = max((bx - ax) ** 2 + (by - ay) ** 2, 1e-6)
 
-    def distance(x: Array, y: Array) -> Array:
+    def distance(x: FloatArray, y: FloatArray) -> FloatArray:
         t = np.clip(((x - ax) * (bx - ax) + (y - ay) * (by - ay)) / length_sq, 0.0, 1.0)
         along = np.hypot(x - (ax + t * (bx - ax)), y - (ay + t * (by - ay)))
         return (along - (radius_a + t * (radius_b - radius_a))).astype(np.float32, copy=False)
@@ -133,7 +133,7 @@ class Canvas:
         self.gloss = np.zeros((height, width), np.float32)
         self.grain = np.zeros((height, width, 2), np.float32)
 
-    def _window(self, shape: Shape, margin: float) -> tuple[slice, slice, Array] | None:
+    def _window(self, shape: Shape, margin: float) -> tuple[slice, slice, FloatArray] | None:
         """The canvas slices around ``shape`` and its distance field over them."""
         left, top, right, bottom = shape.bounds
         x0 = max(int(np.floor(left + (self.width - 1) / 2 - margin)), 0)

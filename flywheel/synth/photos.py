@@ -30,7 +30,6 @@ from flywheel.synth.scene import (
     TONE_RANGE,
     TONE_STEPS,
     VIEW_VECTORS,
-    Array,
     Illumination,
     Lighting,
     Stage,
@@ -38,6 +37,7 @@ from flywheel.synth.scene import (
     build_stage,
     reflected_index,
 )
+from scanhd.arrays import BoolArray, FloatArray
 
 POSITIONS: Mapping[str, tuple[float, float]] = {
     "center": (0.5, 0.5),
@@ -135,7 +135,7 @@ def render_views(
         yield view, _shade(instance, geometry, view.lighting, rng)
 
 
-def object_mask(instance: Instance, position: str, rotation: str) -> npt.NDArray[np.bool_]:
+def object_mask(instance: Instance, position: str, rotation: str) -> BoolArray:
     """Pixels of the (480, 640) frame that the object covers in this pose, whatever the light.
 
     Lets an appearance check compare the object's pixels with the table's.
@@ -160,13 +160,13 @@ class _Geometry:
 
     pose: Pose
     box: tuple[int, int, int, int]
-    cover: Array
-    albedo: Array
-    mirror: Array
-    gloss: Array
-    nx: Array
-    ny: Array
-    nz: Array
+    cover: FloatArray
+    albedo: FloatArray
+    mirror: FloatArray
+    gloss: FloatArray
+    nx: FloatArray
+    ny: FloatArray
+    nz: FloatArray
     reflection: npt.NDArray[np.intp]
     """Flat environment-map index of each pixel's mirror direction."""
 
@@ -209,7 +209,7 @@ def _affine(
 
 def _warp(
     image: Image.Image, size: tuple[int, int], data: tuple[float, ...], smooth: bool
-) -> Array:
+) -> FloatArray:
     resample = Image.Resampling.BILINEAR if smooth else Image.Resampling.NEAREST
     warped = image.transform(size, Image.Transform.AFFINE, data, resample=resample)
     return np.asarray(warped, dtype=np.float32)
@@ -264,7 +264,7 @@ def _shade(
     return _expose(frame, instance.stage, light, rng)
 
 
-def _table_with_shadow(texture: Texture, pose: Pose, light: Illumination) -> Array:
+def _table_with_shadow(texture: Texture, pose: Pose, light: Illumination) -> FloatArray:
     """The lit table with the object's cast shadow, computed at a quarter of the resolution."""
     small = (FRAME_WIDTH // _SHADOW_SCALE, FRAME_HEIGHT // _SHADOW_SCALE)
     shift_x, shift_y = light.shadow_shift
@@ -300,7 +300,7 @@ _TONE = _tone_curve()
 
 
 def _expose(
-    radiance: Array, stage: Stage, light: Illumination, rng: np.random.Generator
+    radiance: FloatArray, stage: Stage, light: Illumination, rng: np.random.Generator
 ) -> npt.NDArray[np.uint8]:
     """Read noise from a shifted crop of the bank, then the tone curve.
 

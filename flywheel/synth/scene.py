@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 from PIL import Image
 
-Array = npt.NDArray[np.float32]
+from scanhd.arrays import FloatArray
 
 FRAME_WIDTH, FRAME_HEIGHT = 640, 480
 FOCAL_PX = 560.0
@@ -46,20 +46,20 @@ class Lighting(StrEnum):
 class Illumination:
     """Everything one lighting contributes to a photo of one instance's table."""
 
-    env_sharp: Array
+    env_sharp: FloatArray
     """Room radiance by reflected direction, flattened to (ENV_SIZE**2, 3) for gathers."""
-    env_soft: Array
+    env_soft: FloatArray
     """The same room blurred, for glossy (not mirror) reflection."""
-    light: Array
+    light: FloatArray
     """Unit vector towards the key light (x right, y down, z up to the camera)."""
-    key: Array
+    key: FloatArray
     """Key-light irradiance over the frame (H, W): strength times the side fall-off."""
     ambient: float
-    response: Array
+    response: FloatArray
     """Exposure x white balance x vignetting, in tone-curve steps (H, W, 3)."""
-    table_lit: Array
+    table_lit: FloatArray
     """The bare table as the camera records it (H, W, 3), ``response`` applied."""
-    table_key: Array
+    table_key: FloatArray
     """The part of ``table_lit`` that a shadow removes (H, W, 3)."""
     shadow_shift: tuple[float, float]
     """Shadow displacement per pixel of object thickness."""
@@ -74,11 +74,11 @@ class Stage:
     """The table and room of one instance under each lighting, plus its noise bank."""
 
     illuminations: Mapping[Lighting, Illumination]
-    noise_bank: Array
+    noise_bank: FloatArray
     """Unit Gaussian noise a little larger than the frame; views take shifted crops."""
 
 
-def _frame_grid() -> tuple[Array, Array]:
+def _frame_grid() -> tuple[FloatArray, FloatArray]:
     xs = np.arange(FRAME_WIDTH, dtype=np.float32)
     ys = np.arange(FRAME_HEIGHT, dtype=np.float32)
     return np.meshgrid(xs, ys)
@@ -87,7 +87,7 @@ def _frame_grid() -> tuple[Array, Array]:
 _GRID_X, _GRID_Y = _frame_grid()
 
 
-def _view_vectors() -> Array:
+def _view_vectors() -> FloatArray:
     """Unit vectors from each table point towards the camera's centre of projection."""
     vx = (FRAME_WIDTH / 2 - _GRID_X) / FOCAL_PX
     vy = (FRAME_HEIGHT / 2 - _GRID_Y) / FOCAL_PX
@@ -106,7 +106,7 @@ _VIGNETTE = (
 ).astype(np.float32)
 
 
-def box_blur(values: Array, radius: int, passes: int = 2) -> Array:
+def box_blur(values: FloatArray, radius: int, passes: int = 2) -> FloatArray:
     """Blur over the first two axes with repeated box filters (edges held)."""
     if radius < 1:
         return values
@@ -123,14 +123,16 @@ def box_blur(values: Array, radius: int, passes: int = 2) -> Array:
     return out.astype(np.float32)
 
 
-def smooth_noise(rng: np.random.Generator, shape: tuple[int, int], cells: tuple[int, int]) -> Array:
+def smooth_noise(
+    rng: np.random.Generator, shape: tuple[int, int], cells: tuple[int, int]
+) -> FloatArray:
     """Zero-mean, unit-ish noise of ``shape`` that varies over about ``cells`` cells."""
     coarse = rng.standard_normal((cells[1] + 1, cells[0] + 1)).astype(np.float32)
     image = Image.fromarray(coarse, "F").resize((shape[1], shape[0]), Image.Resampling.BICUBIC)
     return np.asarray(image, dtype=np.float32)
 
 
-def _env_axes() -> tuple[Array, Array]:
+def _env_axes() -> tuple[FloatArray, FloatArray]:
     axis = np.linspace(-1.0, 1.0, _ROOM_SIZE, dtype=np.float32)
     rx, ry = np.meshgrid(axis, axis)
     return rx, ry
@@ -140,7 +142,7 @@ _ENV_X, _ENV_Y = _env_axes()
 _ROOM_PIXEL = np.float32(2.0 / (_ROOM_SIZE - 1))
 
 
-def _double(env: Array) -> Array:
+def _double(env: FloatArray) -> FloatArray:
     """``env`` at twice the size, new pixels linearly interpolated between their neighbours."""
     size = env.shape[0]
     out = np.empty((2 * size, 2 * size, 3), np.float32)
@@ -152,7 +154,7 @@ def _double(env: Array) -> Array:
     return out
 
 
-def _soften(env: Array) -> Array:
+def _soften(env: FloatArray) -> FloatArray:
     """The room as a glossy surface sees it: averaged down, blurred, enlarged back.
 
     After one smooth doubling the rest of the enlargement repeats pixels; the map is smooth
@@ -165,7 +167,7 @@ def _soften(env: Array) -> Array:
     return np.repeat(np.repeat(smooth, repeat, axis=0), repeat, axis=1)
 
 
-def _room(rng: np.random.Generator, curtain: float) -> Array:
+def _room(rng: np.random.Generator, curtain: float) -> FloatArray:
     """Black curtains with folds around a slightly lighter ceiling."""
     radius = np.hypot(_ENV_X, _ENV_Y)
     turns = rng.integers(11, 17)
@@ -175,17 +177,17 @@ def _room(rng: np.random.Generator, curtain: float) -> Array:
     return np.repeat(room[..., None], 3, axis=2)
 
 
-def _coverage(inside_by: Array) -> Array:
+def _coverage(inside_by: FloatArray) -> FloatArray:
     """Anti-aliased coverage (H, W, 1) from how far inside a shape each room pixel lies."""
-    coverage: Array = np.clip(inside_by / _ROOM_PIXEL + 0.5, 0.0, 1.0)[..., None]
+    coverage: FloatArray = np.clip(inside_by / _ROOM_PIXEL + 0.5, 0.0, 1.0)[..., None]
     return coverage
 
 
-def _paint(env: Array, coverage: Array, radiance: Array | np.float32) -> None:
+def _paint(env: FloatArray, coverage: FloatArray, radiance: FloatArray | np.float32) -> None:
     env += (radiance - env) * coverage
 
 
-def _robot(env: Array, rng: np.random.Generator, curtain: float) -> None:
+def _robot(env: FloatArray, rng: np.random.Generator, curtain: float) -> None:
     """The wrist camera straight above and the arm reaching out: dark, in front of any light."""
     angle = rng.uniform(0, 2 * np.pi)
     ax, ay = np.cos(angle), np.sin(angle)
@@ -195,7 +197,9 @@ def _robot(env: Array, rng: np.random.Generator, curtain: float) -> None:
     _paint(env, _coverage(inside_by), np.float32(curtain * 0.15))
 
 
-def _panel(env: Array, centre: tuple[float, float], half: tuple[float, float], glow: Array) -> None:
+def _panel(
+    env: FloatArray, centre: tuple[float, float], half: tuple[float, float], glow: FloatArray
+) -> None:
     """Add a rectangular light source (its radiance per channel) to an environment map."""
     inside_by = np.minimum(
         half[0] - np.abs(_ENV_X - centre[0]), half[1] - np.abs(_ENV_Y - centre[1])
@@ -203,7 +207,7 @@ def _panel(env: Array, centre: tuple[float, float], half: tuple[float, float], g
     _paint(env, _coverage(inside_by), glow)
 
 
-def _unit(x: float, y: float, z: float) -> Array:
+def _unit(x: float, y: float, z: float) -> FloatArray:
     vector = np.array([x, y, z], np.float32)
     return vector / np.float32(np.linalg.norm(vector))
 
@@ -212,9 +216,9 @@ def _unit(x: float, y: float, z: float) -> Array:
 class _Room:
     """One lighting of the room, before it meets the instance's table."""
 
-    env: Array
-    light: Array
-    key: Array
+    env: FloatArray
+    light: FloatArray
+    key: FloatArray
     ambient: float
     shadow_blur: float
     shadow_depth: float
@@ -298,7 +302,7 @@ def _dark_room(rng: np.random.Generator) -> _Room:
 _ROOMS = {Lighting.FULL: _full_room, Lighting.SIDE: _side_room, Lighting.DARK: _dark_room}
 
 
-def _table_albedo(rng: np.random.Generator) -> tuple[Array, float]:
+def _table_albedo(rng: np.random.Generator) -> tuple[FloatArray, float]:
     """A workbench top: an ESD mat, a cutting mat with a grid, wood or laminate."""
     shape = (FRAME_HEIGHT, FRAME_WIDTH)
     mottle = smooth_noise(rng, shape, (8, 6))
@@ -332,7 +336,9 @@ def _table_albedo(rng: np.random.Generator) -> tuple[Array, float]:
     return np.clip(albedo, 0.0, 1.0).astype(np.float32), sheen
 
 
-def reflected_index(nx: Array, ny: Array, nz: Array, view: Array) -> npt.NDArray[np.intp]:
+def reflected_index(
+    nx: FloatArray, ny: FloatArray, nz: FloatArray, view: FloatArray
+) -> npt.NDArray[np.intp]:
     """Flat index into an environment map for the mirror direction of each pixel."""
     facing = 2.0 * (nx * view[..., 0] + ny * view[..., 1] + nz * view[..., 2])
     rx = facing * nx - view[..., 0]

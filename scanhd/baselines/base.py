@@ -16,10 +16,9 @@ from typing import Literal, Protocol
 
 import numpy as np
 
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.errors import NotFittedError
-from scanhd.hd.ops import FloatArray
 from scanhd.intent.annotations import Annotations
-from scanhd.recommender import IntArray
 
 Modality = Literal["image", "text", "both"]
 """Which embeddings a classifier reads: the photo's, the instruction's, or both concatenated."""

@@ -9,11 +9,10 @@ import numpy as np
 from sklearn.decomposition import PCA
 from sklearn.ensemble import HistGradientBoostingClassifier
 
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.baselines.base import Features, check_fitted, check_targets
 from scanhd.baselines.sklearn_heads import SklearnHeads
 from scanhd.hd.configurations import predictions_of
-from scanhd.hd.ops import FloatArray
-from scanhd.recommender import IntArray
 
 
 class GradientBoostedFusion:

@@ -10,10 +10,9 @@ from typing import ClassVar
 
 from sklearn.preprocessing import StandardScaler
 
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.baselines.base import Features, Heads, Modality, check_fitted, check_targets
 from scanhd.hd.configurations import predictions_of
-from scanhd.hd.ops import FloatArray
-from scanhd.recommender import IntArray
 
 
 class EmbeddingClassifier:

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from typing import Literal
 
+from scanhd.arrays import IntArray
 from scanhd.baselines.base import Features, Heads, check_fitted
 from scanhd.baselines.embedding import EmbeddingClassifier
 from scanhd.baselines.mlp import MLPHeads
 from scanhd.baselines.unimodal import ObservationOnly, TextLogisticRegression
 from scanhd.hd.configurations import predictions_of
-from scanhd.recommender import IntArray
 
 
 class EarlyFusion(EmbeddingClassifier):

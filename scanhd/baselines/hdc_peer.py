@@ -18,11 +18,10 @@ import torch
 from torchhd.embeddings import Sinusoid
 from torchhd.models import Centroid
 
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.baselines.base import Heads, level_widths
 from scanhd.baselines.embedding import EmbeddingClassifier
 from scanhd.baselines.torch_scope import torch_fit_scope
-from scanhd.hd.ops import FloatArray
-from scanhd.recommender import IntArray
 
 _ENCODE_ROWS = 1024
 """Rows encoded at a time, bounding the ``(rows, D)`` intermediates of the sinusoid."""

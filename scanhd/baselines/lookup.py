@@ -11,8 +11,8 @@ from collections import defaultdict
 
 import numpy as np
 
+from scanhd.arrays import IntArray
 from scanhd.baselines.base import Features, check_fitted, check_targets
-from scanhd.recommender import IntArray
 
 _PUNCTUATION = re.compile(r"[^\w\s]")
 _WHITESPACE = re.compile(r"\s+")

@@ -14,10 +14,9 @@ import torch
 from torch import nn
 from torch.nn import functional
 
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.baselines.base import level_widths
 from scanhd.baselines.torch_scope import torch_fit_scope
-from scanhd.hd.ops import FloatArray
-from scanhd.recommender import IntArray
 
 
 class MLPHeads:

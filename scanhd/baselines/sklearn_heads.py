@@ -8,9 +8,8 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.baselines.base import level_widths
-from scanhd.hd.ops import FloatArray
-from scanhd.recommender import IntArray
 
 
 class SklearnHeads:

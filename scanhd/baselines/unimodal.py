@@ -8,12 +8,11 @@ from typing import Literal
 from sklearn.linear_model import LogisticRegression
 from sklearn.neighbors import KNeighborsClassifier
 
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.baselines.base import Heads
 from scanhd.baselines.embedding import EmbeddingClassifier
 from scanhd.baselines.mlp import MLPHeads
 from scanhd.baselines.sklearn_heads import SklearnHeads
-from scanhd.hd.ops import FloatArray
-from scanhd.recommender import IntArray
 
 LOGISTIC_C = 1.0
 LOGISTIC_MAX_ITER = 1000

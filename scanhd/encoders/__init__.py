@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from scanhd.encoders.base import Encoder, FloatArray
+from scanhd.arrays import FloatArray
+from scanhd.encoders.base import Encoder
 from scanhd.encoders.cache import EmbeddingCache
 from scanhd.encoders.clip import ClipEncoder
 from scanhd.encoders.lite import LiteEncoder

@@ -11,11 +11,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
-import numpy as np
-from numpy.typing import NDArray
 from PIL import Image
 
-FloatArray = NDArray[np.float32]
+from scanhd.arrays import FloatArray
 
 DECODE_MARGIN = 4
 """Photos are decoded to at least this many times an encoder's input size each way.

@@ -29,7 +29,8 @@ import numpy as np
 from PIL import Image
 from tqdm import tqdm
 
-from scanhd.encoders.base import Encoder, FloatArray
+from scanhd.arrays import FloatArray
+from scanhd.encoders.base import Encoder
 from scanhd.errors import ImageError
 from scanhd.images import decode_image, read_image_bytes
 

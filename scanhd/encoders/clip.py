@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
-from scanhd.encoders.base import DECODE_MARGIN, FloatArray
+from scanhd.arrays import FloatArray
+from scanhd.encoders.base import DECODE_MARGIN
 from scanhd.encoders.hashing import file_sha256
 from scanhd.encoders.offline import require_offline
 from scanhd.encoders.threads import FairLock, torch_threads

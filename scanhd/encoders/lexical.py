@@ -21,7 +21,7 @@ from itertools import pairwise
 
 import numpy as np
 
-from scanhd.encoders.base import FloatArray
+from scanhd.arrays import FloatArray
 
 DEFAULT_LEXICAL_DIM = 2048
 LEXICAL_VERSION = "lex1"

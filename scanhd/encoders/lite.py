@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from scanhd.encoders.base import DECODE_MARGIN, FloatArray
+from scanhd.arrays import FloatArray
+from scanhd.encoders.base import DECODE_MARGIN
 from scanhd.encoders.lexical import DEFAULT_LEXICAL_DIM, LEXICAL_VERSION, lexical_features
 from scanhd.encoders.photometric import HEIGHT as DESCRIPTOR_HEIGHT
 from scanhd.encoders.photometric import WIDTH as DESCRIPTOR_WIDTH

@@ -81,9 +81,10 @@ import numpy as np
 from numpy.typing import NDArray
 from PIL import Image
 
-FloatArray = NDArray[np.float32]
-F64 = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
+from scanhd.arrays import BoolArray, Float64Array, FloatArray
+
+F64 = Float64Array
+"""The descriptor's measuring precision, short because its arithmetic spells it often."""
 
 # Part of the encoder fingerprint: bump it whenever any computation below changes.
 VERSION = "photometric-3"

@@ -18,14 +18,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from scanhd.arrays import FloatArray
 from scanhd.encoders.hashing import file_sha256
 from scanhd.encoders.offline import require_offline
 from scanhd.encoders.threads import FairLock, torch_threads
 from scanhd.errors import EncoderUnavailableError
-
-FloatArray = NDArray[np.float32]
 
 MINILM_DIM = 384
 WEIGHTS_FILE = "model.safetensors"

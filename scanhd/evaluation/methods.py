@@ -13,14 +13,14 @@ from typing import Any
 
 import numpy as np
 
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.baselines import BASELINES, Features, Method, build_baseline
 from scanhd.errors import NotFittedError
-from scanhd.hd.ops import FloatArray
 from scanhd.intent.annotations import READ_SLOTS
 from scanhd.intent.encoder import IntentEncoder
 from scanhd.intent.readers import OBJECT, SIZE, SURFACE, Modalities
 from scanhd.profile import SensorProfile
-from scanhd.recommender import IntArray, ScanHDRecommender
+from scanhd.recommender import ScanHDRecommender
 from scanhd.training import TrainingConfig
 
 SCANHD_METHODS: dict[str, Modalities] = {

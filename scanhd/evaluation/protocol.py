@@ -34,6 +34,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
+from scanhd.arrays import IntArray
 from scanhd.baselines import BASELINES, Features, candidates
 from scanhd.dataset import MANIFEST, Dataset
 from scanhd.errors import DatasetError
@@ -41,7 +42,6 @@ from scanhd.evaluation.methods import METHODS, build_method
 from scanhd.hd.encoding import BINDINGS
 from scanhd.metrics import parameter_metrics
 from scanhd.profile import SensorProfile
-from scanhd.recommender import IntArray
 from scanhd.splits import factor_split, key_split, subsample_keys
 from scanhd.training import TrainingConfig
 

@@ -18,12 +18,9 @@ grow with every correction and shrink when a sample is unlearned.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.errors import NotFittedError
-from scanhd.hd.ops import FloatArray
-
-IntArray = NDArray[np.int64]
 
 DEFAULT_UNKNOWN_PENALTY = 0.03
 """The largest penalty at which corrections learned incrementally still raise the small world's

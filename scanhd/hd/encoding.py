@@ -32,12 +32,10 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.errors import NotFittedError
-from scanhd.hd.ops import FloatArray, bind, random_bipolar, sign
-
-IntArray = NDArray[np.int64]
+from scanhd.hd.ops import bind, random_bipolar, sign
 
 Binding = Literal["bundle", "hadamard", "both"]
 BINDINGS: tuple[Binding, ...] = ("bundle", "hadamard", "both")

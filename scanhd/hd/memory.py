@@ -22,12 +22,10 @@ from __future__ import annotations
 from copy import copy
 
 import numpy as np
-from numpy.typing import NDArray
 
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.errors import NotFittedError
-from scanhd.hd.ops import FloatArray, cosine_similarity, row_norms
-
-IntArray = NDArray[np.int64]
+from scanhd.hd.ops import cosine_similarity, row_norms
 
 DEFAULT_MARGIN = 0.15
 """How far the true class must lead every rival; chosen in "The projection encoding, in the

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float32]
+from scanhd.arrays import FloatArray
 
 
 def random_bipolar(rows: int, cols: int, rng: np.random.Generator) -> NDArray[np.int8]:

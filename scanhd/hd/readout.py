@@ -26,12 +26,11 @@ from itertools import pairwise
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
+from scanhd.arrays import FloatArray, IntArray
 from scanhd.errors import NotFittedError
 from scanhd.hd.encoding import Segment
-from scanhd.hd.memory import AssociativeMemory, IntArray
-from scanhd.hd.ops import FloatArray
+from scanhd.hd.memory import AssociativeMemory
 
 Readout = Literal["whole", "instruction", "observation"]
 READOUTS: tuple[Readout, ...] = ("whole", "instruction", "observation")
@@ -181,7 +180,7 @@ class ReadoutMemory:
                 )
             self.views_.append(self.memory.untrained(width))
 
-    def _columns(self, names: Sequence[Segment], dim: int) -> slice | NDArray[np.int64]:
+    def _columns(self, names: Sequence[Segment], dim: int) -> slice | IntArray:
         """The columns of ``names``: a slice where they are contiguous (no copy on indexing)."""
         ranges = sorted(self.segments[name] for name in names)
         if any(end > dim for _, end in ranges):
@@ -196,13 +195,13 @@ class ReadoutMemory:
             raise NotFittedError("the memory is not trained; call fit() first")
 
 
-def _read(hypervectors: FloatArray, columns: slice | NDArray[np.int64]) -> FloatArray:
+def _read(hypervectors: FloatArray, columns: slice | IntArray) -> FloatArray:
     """A view's columns of ``(n, D)`` hypervectors, row-major: taking scattered columns yields
     a column-major copy, whose rows the memory would gather batch after batch from all over."""
     return np.ascontiguousarray(hypervectors[:, columns])
 
 
-def _width(columns: slice | NDArray[np.int64], dim: int) -> int:
+def _width(columns: slice | IntArray, dim: int) -> int:
     if isinstance(columns, slice):
         return len(range(*columns.indices(dim)))
     return len(columns)

@@ -22,8 +22,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from scanhd.arrays import FloatArray
 from scanhd.errors import NotFittedError
-from scanhd.hd.ops import FloatArray, random_bipolar
+from scanhd.hd.ops import random_bipolar
 
 Pair = tuple[str, str]
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scanhd.encoders.base import FloatArray
+from scanhd.arrays import FloatArray
 
 READ_SLOTS: tuple[str, ...] = ("coverage", "detail", "target")
 """The slots read from the instruction. The task is left out: it is the pair of its coverage and

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from scanhd.encoders.base import FloatArray
+from scanhd.arrays import FloatArray
 from scanhd.hd.encoding import Segment
 from scanhd.hd.slots import SlotEncoder
 from scanhd.intent.annotations import READ_SLOTS, Annotations

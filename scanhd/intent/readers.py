@@ -39,7 +39,7 @@ from typing import Literal
 
 import numpy as np
 
-from scanhd.encoders.base import FloatArray
+from scanhd.arrays import FloatArray
 from scanhd.errors import NotFittedError
 from scanhd.intent.annotations import PHRASE_SLOTS, READ_SLOTS, Annotations
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from scanhd.arrays import FloatArray
 from scanhd.encoders import EmbeddingCache, LiteEncoder
-from scanhd.encoders.base import FloatArray
 from scanhd.errors import ImageError
 
 

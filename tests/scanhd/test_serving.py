@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from scanhd.arrays import FloatArray
 from scanhd.encoders import LiteEncoder
-from scanhd.hd.ops import FloatArray
 from scanhd.hyperparameters import Hyperparameters
 from scanhd.profile import SensorProfile
 from scanhd.recommender import ScanHDRecommender

@@ -16,8 +16,8 @@ from flywheel.store.database import transaction
 from flywheel.store.embeddings import image_embeddings
 from flywheel.store.models import Sample
 from flywheel.store.photo_directory import DirectoryPhotoStore
+from scanhd.arrays import FloatArray
 from scanhd.encoders import build_encoder
-from scanhd.encoders.base import FloatArray
 from scanhd.profile import SensorProfile
 from tests.flywheel.store.conftest import sessions as sessions  # the shared database fixture
 from tests.photos import encoded

@@ -15,13 +15,13 @@ from flywheel.store.models import (
 )
 from flywheel.store.photo_directory import DirectoryPhotoStore
 from flywheel.store.records import (
-    OUTCOMES,
     FeedbackInput,
     find_recommendation_by_idempotency,
     get_recommendation,
     idempotency_key,
     record_feedback,
 )
+from flywheel.store.vocabulary import Outcome
 from scanhd.errors import InvalidConfigurationError
 from scanhd.profile import SensorProfile
 from tests.flywheel.store.conftest import ADVICE, add_recommendation
@@ -188,4 +188,4 @@ def test_feedback_on_an_unknown_recommendation_is_not_found(
 
 
 def test_every_outcome_of_the_contract_is_known() -> None:
-    assert OUTCOMES == ("ok", "saturated", "clipped", "dropouts", "too_sparse", "other")
+    assert tuple(Outcome) == ("ok", "saturated", "clipped", "dropouts", "too_sparse", "other")
