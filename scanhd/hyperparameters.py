@@ -31,6 +31,15 @@ DEFAULT_READOUTS: Readouts = "by_driver"
 """Each memory read from the segments its parameter's driver names; chosen in "The projection
 encoding, in the order it was made" (docs/experiments.md). The slots encoding reads the whole
 hypervector whatever this says."""
+DEFAULT_RELIT_VIEWS = 0
+"""The photo reader learns from the training photos only, as before relit photos existed. On
+validation keys (seeds 0-2) 2 relit views (:mod:`scanhd.encoders.relighting`) gave 89.4 average
+and 74.4 all-five Exact in the row split and 85.7 and 68.2 with a lighting held out, against
+88.8, 72.9, 84.4 and 65.0 ("Relit training photos for the photo reader", docs/experiments.md)."""
+DEFAULT_RELIGHTING_STRENGTH = 1.0
+"""The ranges of :mod:`scanhd.encoders.relighting` as declared there: with 2 relit views the
+target's surface was read right on 78.0% of the views of a held-out lighting at strength 1,
+77.0% at 0.5 (the same section)."""
 
 
 @dataclass(frozen=True)
@@ -99,12 +108,23 @@ class Hyperparameters:
             "project the embeddings themselves (projection)"
         },
     )
+    relit_views: int = field(
+        default=DEFAULT_RELIT_VIEWS,
+        metadata={
+            "help": "generic room-light changes of each training photo that the photo reader "
+            "also learns from (slots encoding; 0: the photos only)"
+        },
+    )
+    relighting_strength: float = field(
+        default=DEFAULT_RELIGHTING_STRENGTH,
+        metadata={"help": "scale of every range of those light changes"},
+    )
 
     def __post_init__(self) -> None:
-        for name, least in (("dim", 1), ("epochs", 0), ("batch_size", 1)):
+        for name, least in (("dim", 1), ("epochs", 0), ("batch_size", 1), ("relit_views", 0)):
             if not getattr(self, name) >= least:
                 raise ValueError(f"{name} must be at least {least}, not {getattr(self, name)!r}")
-        for name in ("image_offset", "margin", "unknown_penalty"):
+        for name in ("image_offset", "margin", "unknown_penalty", "relighting_strength"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be 0 or more, not {getattr(self, name)!r}")
         if not 0 <= self.unimodal_share <= 1:

@@ -393,7 +393,7 @@ class ScanHDRecommender:
     def _encoder(self) -> BindingEncoder | IntentEncoder:
         hyper = self.hyperparameters
         if hyper.encoding == "slots":
-            return IntentEncoder(hyper.dim, hyper.seed, hyper.modalities)
+            return IntentEncoder(hyper.dim, hyper.seed, hyper.modalities, hyper.relit_views)
         return BindingEncoder(
             hyper.dim,
             hyper.binding,

@@ -87,9 +87,11 @@ def annotate(
     encoder: Encoder,
     embed_texts: Callable[[Sequence[str]], FloatArray],
     sizes: Sequence[str | None] = (),
+    relit_images: FloatArray | None = None,
 ) -> Annotations:
     """The annotations of ``n`` samples, with the phrases of their phrase slots embedded by
-    ``embed_texts`` (the encoder's, or a cache of it); ``sizes`` may be left out."""
+    ``embed_texts`` (the encoder's, or a cache of it); ``sizes`` and the relit photos'
+    embeddings ``(n, k, d_o)`` may be left out."""
     values = {
         name: [None if row is None else row.get(name) for row in slots] for name in READ_SLOTS
     }
@@ -102,11 +104,28 @@ def annotate(
         dict(zip(phrases, embedded, strict=True)),
         tuple(getattr(encoder, "text_blocks", (encoder.text_dim,))),
         list(sizes) if any(size is not None for size in sizes) else (),
+        relit_images,
     )
 
 
-def annotate_dataset(dataset: Dataset, encoder: Encoder, cache: EmbeddingCache) -> Annotations:
-    """:func:`annotate` for every sample of a dataset in the manifest format."""
+def annotate_dataset(
+    dataset: Dataset,
+    encoder: Encoder,
+    cache: EmbeddingCache,
+    hyperparameters: Hyperparameters | None = None,
+    *,
+    progress: bool = False,
+) -> Annotations:
+    """:func:`annotate` for every sample of a dataset in the manifest format, with the relit
+    photos the photo reader of ``hyperparameters`` learns from (none by default)."""
+    relit = None
+    if hyperparameters is not None and hyperparameters.relit_views:
+        relit = cache.embed_relit_images(
+            [sample.image for sample in dataset],
+            hyperparameters.relit_views,
+            hyperparameters.relighting_strength,
+            progress=progress,
+        )
     return annotate(
         [sample.slots for sample in dataset],
         dataset.column("object"),
@@ -114,6 +133,7 @@ def annotate_dataset(dataset: Dataset, encoder: Encoder, cache: EmbeddingCache) 
         encoder,
         cache.embed_texts,
         [sample.size for sample in dataset],
+        relit,
     )
 
 
@@ -129,7 +149,7 @@ def train(
     """Train on ``dataset`` and return the recommender with its validation report."""
     dataset.require_two_keys("training (some keys are held out to calibrate on)")
     images, texts = embed_dataset(dataset, cache, progress=progress)
-    annotations = annotate_dataset(dataset, encoder, cache)
+    annotations = annotate_dataset(dataset, encoder, cache, config, progress=progress)
     train_rows, validation_rows = key_split(
         dataset.column("key"), config.validation_share, config.seed
     )

@@ -227,14 +227,16 @@ def _evaluate(arguments: argparse.Namespace) -> None:
     )
     cache = EmbeddingCache(arguments.data_dir / "embeddings", encoder)
     images, texts = embed_dataset(dataset, cache, progress=not arguments.quiet)
-    annotations = annotate_dataset(dataset, encoder, cache)
-    features = Features(images, texts, tuple(dataset.column("instruction")), annotations)
     config = (
         EvaluationConfig(training=QUICK_TRAINING, fractions=QUICK_FRACTIONS)
         if arguments.quick
         else EvaluationConfig()
     )
     config = replace(config, seeds=arguments.seeds)
+    annotations = annotate_dataset(
+        dataset, encoder, cache, config.training, progress=not arguments.quiet
+    )
+    features = Features(images, texts, tuple(dataset.column("instruction")), annotations)
     raw = evaluate(
         dataset, features, profile, config, progress=not arguments.quiet, jobs=arguments.jobs
     )

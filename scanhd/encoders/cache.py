@@ -30,7 +30,8 @@ from PIL import Image
 from tqdm import tqdm
 
 from scanhd.arrays import FloatArray
-from scanhd.encoders.base import Encoder
+from scanhd.encoders.base import DECODE_MARGIN, Encoder
+from scanhd.encoders.relighting import RELIGHTING_VERSION, relit_variant
 from scanhd.errors import ImageError
 from scanhd.images import decode_image, read_image_bytes
 
@@ -77,6 +78,49 @@ class EmbeddingCache:
 
         return self._embed(self._images, "photo", digests, compute, progress, batch_size)
 
+    def embed_relit_images(
+        self,
+        paths: Sequence[str | Path],
+        count: int,
+        strength: float,
+        *,
+        progress: bool = False,
+        batch_size: int = 64,
+    ) -> FloatArray:
+        """Photo files ``(n,)`` -> ``(n, count, image_dim)``: each photo's embeddings under
+        ``count`` generic room-light changes of ``strength``
+        (:func:`~scanhd.encoders.relighting.relit_variant`).
+
+        A photo is relit at the encoder's input size (its ``decode_size`` over
+        :data:`~scanhd.encoders.base.DECODE_MARGIN`), where decoding has already averaged the
+        sensor's pixels. Each variant is cached under the photo's content, its index and the
+        strength, so a larger ``count`` computes only the variants that are new.
+        """
+        digests = [hashlib.sha256(read_image_bytes(Path(path))).digest() for path in paths]
+        sources = dict(zip(digests, (Path(path) for path in paths), strict=True))
+        width, height = self.encoder.decode_size
+        input_size = (width // DECODE_MARGIN, height // DECODE_MARGIN)
+        variants = [
+            digest + index.to_bytes(2, "big") for digest in digests for index in range(count)
+        ]
+
+        def compute(batch: list[bytes]) -> FloatArray:
+            relit = []
+            for variant in batch:
+                digest, index = variant[:32], int.from_bytes(variant[32:], "big")
+                image = _decode(sources[digest], digest, self.encoder.decode_size)
+                factor = min(image.width // input_size[0], image.height // input_size[1])
+                if factor > 1:
+                    image = image.reduce(factor)
+                relit.append(relit_variant(image, digest, index, strength))
+            return self.encoder.encode_images(relit)
+
+        kind = f"photo-relit:{RELIGHTING_VERSION}:{strength!r}"
+        vectors = self._embed(
+            self._images, kind, variants, compute, progress, batch_size, "relit photo"
+        )
+        return vectors.reshape(len(digests), count, self.encoder.image_dim)
+
     def embed_texts(
         self, texts: Sequence[str], *, progress: bool = False, batch_size: int = 256
     ) -> FloatArray:
@@ -100,13 +144,17 @@ class EmbeddingCache:
         compute: Callable[[list[bytes]], FloatArray],
         progress: bool,
         batch_size: int,
+        label: str | None = None,
     ) -> FloatArray:
         keys = [self._key(kind, digest) for digest in digests]
         missing = store.missing(keys)
         if missing:
             digest_of = dict(zip(keys, digests, strict=True))
             bar = tqdm(
-                total=len(missing), unit=kind, desc=f"embedding {kind}s", disable=not progress
+                total=len(missing),
+                unit=label or kind,
+                desc=f"embedding {label or kind}s",
+                disable=not progress,
             )
             with bar, store.writer() as write:
                 for batch in _batches(missing, batch_size):

@@ -37,6 +37,9 @@ class Annotations:
             and its lexical part), summing to ``d_t``; one block when it has one part.
         sizes: ``n`` size classes of the target region (``None`` where unknown), or none at
             all: data that does not give sizes leaves the size unread.
+        relit_images: ``(n, k, d_o)`` embeddings of each sample's photo under ``k`` generic
+            room-light changes (:mod:`scanhd.encoders.relighting`), which the photo reader
+            also learns from; ``None`` where none were made.
     """
 
     slots: Mapping[str, Sequence[str | None]]
@@ -45,6 +48,7 @@ class Annotations:
     phrases: Mapping[str, FloatArray] = field(default_factory=dict)
     text_blocks: tuple[int, ...] = ()
     sizes: Sequence[str | None] = ()
+    relit_images: FloatArray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.objects)
@@ -56,6 +60,12 @@ class Annotations:
             lengths.add(len(self.sizes))
         if lengths != {n}:
             raise ValueError("every annotation must have one value per sample")
+        if self.relit_images is not None and (
+            self.relit_images.ndim != 3 or self.relit_images.shape[0] != n
+        ):
+            raise ValueError(
+                f"relit images must have shape ({n}, k, d), not {self.relit_images.shape}"
+            )
 
     def __len__(self) -> int:
         return len(self.objects)
@@ -76,6 +86,7 @@ class Annotations:
             self.phrases,
             self.text_blocks,
             [self.sizes[i] for i in indices] if self.sizes else (),
+            None if self.relit_images is None else self.relit_images[indices],
         )
 
     def size_column(self) -> Sequence[str | None]:

@@ -31,20 +31,27 @@ class IntentEncoder:
         dim: hypervector dimensionality ``D``.
         seed: seed of the codebooks.
         modalities: ``both``, or ``image`` / ``text`` alone (the modality ablation).
+        relit_views: relit variants of each training photo the photo reader also learns from
+            (:class:`~scanhd.intent.readers.IntentReader`).
     """
 
-    def __init__(self, dim: int = 10_000, seed: int = 0, modalities: Modalities = "both") -> None:
+    def __init__(
+        self,
+        dim: int = 10_000,
+        seed: int = 0,
+        modalities: Modalities = "both",
+        relit_views: int = 0,
+    ) -> None:
         self.dim = dim
         self.seed = seed
         self.modalities = modalities
+        self.relit_views = relit_views
 
     def fit(
         self, image_embeddings: FloatArray, text_embeddings: FloatArray, annotations: Annotations
     ) -> IntentEncoder:
         """Learn the readers from the annotations and draw the codebooks."""
-        self.reader_ = IntentReader(modalities=self.modalities).fit(
-            image_embeddings, text_embeddings, annotations
-        )
+        self.reader_ = self._reader().fit(image_embeddings, text_embeddings, annotations)
         return self.fit_codebooks(self.reader_.sizes())
 
     def fit_codebooks(self, sizes: Mapping[str, int]) -> IntentEncoder:
@@ -76,7 +83,7 @@ class IntentEncoder:
         }
         for fold in range(READER_FOLDS):
             inside, outside = np.flatnonzero(folds != fold), np.flatnonzero(folds == fold)
-            reader = IntentReader(modalities=self.modalities).fit(
+            reader = self._reader().fit(
                 image_embeddings[inside], text_embeddings[inside], annotations.select(inside)
             )
             read = reader.read(image_embeddings[outside], text_embeddings[outside])
@@ -87,6 +94,9 @@ class IntentEncoder:
                 ]
                 posteriors[name][np.ix_(outside, np.asarray(columns, dtype=np.int64))] = values
         return self.slots_.transform(posteriors)
+
+    def _reader(self) -> IntentReader:
+        return IntentReader(modalities=self.modalities, relit_views=self.relit_views)
 
     def project_images(self, image_embeddings: FloatArray) -> FloatArray:
         """``(n, d_o)`` -> ``(n, O)``: the object posterior of each photo."""

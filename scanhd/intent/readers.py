@@ -11,7 +11,9 @@
   where a regression with one example per class is not.
 - The object is read from the photo by linear discriminant analysis (shrunk pooled covariance),
   and from the instruction by a logistic regression (an operator often names the part); the two
-  are fused as independent evidence, ``p(o | photo) p(o | text) / p(o)``.
+  are fused as independent evidence, ``p(o | photo) p(o | text) / p(o)``. With ``relit_views``
+  the discriminant also learns from each training photo under that many generic room-light
+  changes (:mod:`scanhd.encoders.relighting`), so that it leans less on what a light changes.
 - Target and object are read together: ``p(t, o) ~ p(t) p(o) C[t, o]``, with ``C`` how likely
   region ``t`` exists on object ``o``: 1 for a pair training has seen, else ``k_t / O`` for a
   region seen on ``k_t`` of the ``O`` objects. A generic region ("top surface"), seen on most
@@ -97,6 +99,8 @@ class IntentReader:
         modalities: ``both``, or ``image`` / ``text`` alone for the modality ablation: the other
             modality's readers answer what they say of no evidence (a slot regression the
             softmax of its intercepts, the photo the objects' training frequencies).
+        relit_views: relit variants of each training photo the photo reader learns from
+            beside the photo (the first of ``Annotations.relit_images``); 0: the photos only.
     """
 
     def __init__(
@@ -106,12 +110,14 @@ class IntentReader:
         phrase_weight: float = DEFAULT_PHRASE_WEIGHT,
         phrase_temperature: float = DEFAULT_PHRASE_TEMPERATURE,
         modalities: Modalities = "both",
+        relit_views: int = 0,
     ) -> None:
         self.semantic_weight = semantic_weight
         self.regularisation = regularisation
         self.phrase_weight = phrase_weight
         self.phrase_temperature = phrase_temperature
         self.modalities = modalities
+        self.relit_views = relit_views
 
     def fit(
         self, image_embeddings: FloatArray, text_embeddings: FloatArray, annotations: Annotations
@@ -141,7 +147,7 @@ class IntentReader:
             OBJECT, raw, objects, OBJECT_TEXT_REGULARISATION
         )
         self.object_prior_ = _frequencies(objects, self.vocabularies_[OBJECT])
-        self.photo_reader_ = self._photo_reader(image_embeddings, objects)
+        self.photo_reader_ = self._photo_reader(image_embeddings, objects, annotations.relit_images)
         self.compatibility_ = self._compatibility(annotations)
         surfaces = annotations.surfaces
         if not any(value is not None for value in surfaces):
@@ -305,18 +311,31 @@ class IntentReader:
         model.fit(inputs @ basis.T, [str(values[row]) for row in distinct.values()])
         return _as_linear(model.coef_ @ basis, model.intercept_, model.classes_, vocabulary)
 
-    def _photo_reader(self, images: FloatArray, objects: Sequence[str | None]) -> Linear:
+    def _photo_reader(
+        self, images: FloatArray, objects: Sequence[str | None], relit: FloatArray | None
+    ) -> Linear:
         vocabulary = self.vocabularies_[OBJECT]
         known = [row for row, value in enumerate(objects) if value is not None]
         if len(vocabulary) == 1:
             return Linear.constant(np.ones(1, dtype=np.float32), images.shape[1])
+        labels = [str(objects[row]) for row in known]
         inputs = images[known].astype(np.float64)
+        if self.relit_views:
+            available = 0 if relit is None else relit.shape[1]
+            if relit is None or available < self.relit_views:
+                raise ValueError(
+                    f"the photo reader learns from {self.relit_views} relit variants of each "
+                    f"training photo; the annotations carry {available}"
+                )
+            variants = relit[known, : self.relit_views].reshape(-1, images.shape[1])
+            inputs = np.concatenate([inputs, variants.astype(np.float64)])
+            labels += [label for label in labels for _ in range(self.relit_views)]
         # Standardised first: the shrinkage pulls the covariance towards a scaled identity.
         mean, std = inputs.mean(axis=0), np.where(inputs.std(axis=0) > 1e-9, inputs.std(axis=0), 1)
         from sklearn.discriminant_analysis import LinearDiscriminantAnalysis  # see _text_reader
 
         model = LinearDiscriminantAnalysis(solver="lsqr", shrinkage="auto")
-        model.fit((inputs - mean) / std, [str(objects[row]) for row in known])
+        model.fit((inputs - mean) / std, labels)
         # x -> ((x - mean) / std) @ coef.T + b folds into one affine map of x.
         coef = model.coef_ / std
         intercept = model.intercept_ - coef @ mean

@@ -1,5 +1,6 @@
 import json
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -268,3 +269,50 @@ def test_a_slots_model_saved_before_the_size_reader_is_refused_with_retrain(
     rewrite(saved_slots[0], tmp_path / "older.scanhd", {}, "encoder.reader.compat")
     with pytest.raises(ArtifactError, match=r"earlier version of the slots encoding.*retrain"):
         artifact.load(tmp_path / "older.scanhd")
+
+
+def test_a_model_whose_reader_learned_from_relit_photos_round_trips_and_says_so(
+    tmp_path: Path, profile: SensorProfile, intent_world: IntentWorld
+) -> None:
+    world = intent_world
+    # Stand-in relit embeddings: each photo's, moved as a light would move it.
+    shift = np.random.default_rng(5).normal(size=(len(world.images), 2, world.images.shape[1]))
+    relit = (world.images[:, None, :] + 0.5 * shift).astype(np.float32)
+    annotations = replace(world.annotations, relit_images=relit)
+    hyperparameters = Hyperparameters(dim=1024, epochs=3, relit_views=2, relighting_strength=0.5)
+    model = ScanHDRecommender(profile, hyperparameters).fit(
+        world.images, world.texts, world.targets, annotations
+    )
+    plain = ScanHDRecommender(profile, Hyperparameters(dim=1024, epochs=3)).fit(
+        world.images, world.texts, world.targets, world.annotations
+    )
+    photo_reader = "encoder.reader.photo.weights"
+    assert not np.array_equal(model.state()[photo_reader], plain.state()[photo_reader])
+    path = tmp_path / "relit.scanhd"
+    artifact.save(path, model, manifest_of(model, len(world.targets)))
+    loaded = artifact.load(path)
+    assert loaded.manifest["hyperparameters"]["relit_views"] == 2
+    assert loaded.manifest["hyperparameters"]["relighting_strength"] == 0.5
+    assert loaded.recommender.hyperparameters == hyperparameters
+    for before, after in zip(
+        model.scores(world.images, world.texts),
+        loaded.recommender.scores(world.images, world.texts),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(before, after)
+
+
+def test_a_slots_model_saved_before_relit_photos_loads_as_trained(
+    saved_slots: tuple[Path, ScanHDRecommender], tmp_path: Path, intent_world: IntentWorld
+) -> None:
+    path, model = saved_slots
+    rewrite(path, tmp_path / "older.scanhd", {"relit_views": None, "relighting_strength": None})
+    loaded = artifact.load(tmp_path / "older.scanhd").recommender
+    assert loaded.hyperparameters == model.hyperparameters
+    assert loaded.hyperparameters.relit_views == 0
+    for before, after in zip(
+        model.scores(intent_world.images, intent_world.texts),
+        loaded.scores(intent_world.images, intent_world.texts),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(before, after)

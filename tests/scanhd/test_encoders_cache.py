@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import multiprocessing
 from collections.abc import Sequence
 from pathlib import Path
@@ -12,6 +13,7 @@ from PIL import Image
 
 from scanhd.arrays import FloatArray
 from scanhd.encoders import EmbeddingCache, LiteEncoder
+from scanhd.encoders.relighting import relit_variant
 from scanhd.errors import ImageError
 
 
@@ -274,3 +276,31 @@ def test_texts_are_cached_deduplicated_and_ordered(
     assert counting.texts_seen == 2
     np.testing.assert_array_equal(reversed_order, embedded[::-1])
     np.testing.assert_allclose(embedded, counting.inner.encode_texts(texts), atol=1e-6)
+
+
+def test_relit_photos_are_embedded_per_variant_cached_and_reproducible(
+    tmp_path: Path, counting: CountingEncoder, photos: list[Path], lite: LiteEncoder
+) -> None:
+    large = tmp_path / "large.png"
+    Image.open(photos[0]).resize((640, 480)).save(large)
+    paths = [photos[1], large, photos[2]]
+    cache = EmbeddingCache(tmp_path / "cache", counting)
+    relit = cache.embed_relit_images(paths, 2, 1.0)
+    assert relit.shape == (3, 2, counting.image_dim) and relit.dtype == np.float32
+    assert counting.images_seen == 6
+    # Relit at the encoder's 160x120 input size: the large photo is reduced first.
+    sources = [Image.open(path).convert("RGB") for path in paths]
+    sources[1] = sources[1].reduce(4)
+    digests = [hashlib.sha256(path.read_bytes()).digest() for path in paths]
+    for row, (source, digest) in enumerate(zip(sources, digests, strict=True)):
+        direct = lite.encode_images([relit_variant(source, digest, k, 1.0) for k in range(2)])
+        np.testing.assert_array_equal(relit[row], direct)
+    assert not np.array_equal(relit[:, 0], cache.embed_images(paths))
+    assert counting.images_seen == 6 + 3
+    # A third variant computes only that one; another strength is another variant.
+    more = EmbeddingCache(tmp_path / "cache", counting).embed_relit_images(paths, 3, 1.0)
+    assert counting.images_seen == 9 + 3
+    np.testing.assert_array_equal(more[:, :2], relit)
+    stronger = cache.embed_relit_images(paths, 1, 2.0)
+    assert counting.images_seen == 12 + 3
+    assert not np.array_equal(stronger[:, 0], relit[:, 0])

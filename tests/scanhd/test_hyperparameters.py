@@ -24,6 +24,8 @@ def test_a_training_configuration_gives_the_recommender_its_hyperparameters_alon
         ({"readouts": "some"}, "readouts must be one of ('by_driver', 'whole'), not 'some'"),
         ({"dim": 0}, "dim must be at least 1, not 0"),
         ({"unknown_penalty": -1.0}, "unknown_penalty must be 0 or more, not -1.0"),
+        ({"relit_views": -1}, "relit_views must be at least 0, not -1"),
+        ({"relighting_strength": -0.5}, "relighting_strength must be 0 or more, not -0.5"),
         ({"review_precision": 0.0}, "review_precision must lie in (0, 1], not 0.0"),
     ],
 )
