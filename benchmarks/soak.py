@@ -4,9 +4,12 @@
 SQLite at concurrency 8 with recommends, feedback on every tenth answer
 (:mod:`benchmarks.traffic`) and a retrain requested every 5 minutes through the API (the
 automatic trigger is off, so the retrains are these). Printed beside their targets: resident
-memory of each worker after a warm-up and at the end (flat within 10%), the requests that failed
+memory of each worker after a warm-up, at the end (flat within 10%) and over the second half, the
+requests that failed
 (none), the retrains and how they ended, and every stored row accounted for
 (:mod:`benchmarks.accounting`): what the load was told was stored against what the database holds.
+The memory series sampled every 5 s goes to ``--out`` (``memory.csv``, ``memory.png``:
+:mod:`benchmarks.memory_series`).
 """
 
 from __future__ import annotations
@@ -18,11 +21,13 @@ import tempfile
 import time
 from collections import Counter
 from collections.abc import Sequence
+from datetime import datetime
 from pathlib import Path
 
 from benchmarks.accounting import account_rows, lost_rows, read_stored
 from benchmarks.cell_path import PAIRS, cell_pairs
 from benchmarks.figures import at_most, percentiles_ms, row, section
+from benchmarks.memory_series import MemorySeries
 from benchmarks.serving import (
     GIB,
     WORKERS,
@@ -44,7 +49,9 @@ WARM_UP_S = 30.0
 SAMPLE_EVERY_S = 5.0
 
 
-def soak(server: Server, world: Path, minutes: float, retrain_every_s: float) -> None:
+def soak(
+    server: Server, world: Path, minutes: float, retrain_every_s: float, out_dir: Path
+) -> None:
     pairs = cell_pairs(world, PAIRS)
     numbers = itertools.count()  # shared, so no photo of the soak repeats one of the warm-up
 
@@ -62,9 +69,11 @@ def soak(server: Server, world: Path, minutes: float, retrain_every_s: float) ->
     time.sleep(WARM_UP_S)
     warm_answers = warm.stop()
     before = {pid: rss_bytes(pid) for pid in server.worker_pids()}
-    peak = dict(before)
+    series = MemorySeries()
+    series.add(0.0, before)
     traffic = cell_traffic().start()
     started = time.monotonic()
+    started_at = time.time()
     end = started + 60 * minutes
     retrains: Counter[int] = Counter()
     next_retrain = started + retrain_every_s
@@ -73,13 +82,21 @@ def soak(server: Server, world: Path, minutes: float, retrain_every_s: float) ->
             status, _ = post_json(server, "/v1/models/retrain", server.admin_key)
             retrains[status] += 1  # 202 started, 409 one was still running
             next_retrain += retrain_every_s
-        for pid in server.worker_pids():
-            peak[pid] = max(peak.get(pid, 0), rss_bytes(pid))
+        series.add(now - started, {pid: rss_bytes(pid) for pid in server.worker_pids()})
         time.sleep(min(SAMPLE_EVERY_S, max(0.0, end - time.monotonic())))
     answers = traffic.stop()
     wall_s = time.monotonic() - started
     after = {pid: rss_bytes(pid) for pid in server.worker_pids()}
-    report(server, [*warm_answers, *answers], answers, wall_s, retrains, (before, peak, after))
+    series.add(wall_s, after)
+    jobs = _retrain_jobs(server)
+    series.promotions_s = sorted(
+        datetime.fromisoformat(str(job["finished_at"])).timestamp() - started_at
+        for job in jobs
+        if job["promoted"] and job["finished_at"]
+    )
+    report(server, [*warm_answers, *answers], answers, wall_s, retrains, jobs, series)
+    table, plot = series.write(out_dir)
+    print(f"memory series: {table}, {plot}")
 
 
 def report(
@@ -88,7 +105,8 @@ def report(
     soaked: Sequence[Answer],
     wall_s: float,
     retrains: Counter[int],
-    memory: tuple[dict[int, int], dict[int, int], dict[int, int]],
+    jobs: list[dict[str, object]],
+    series: MemorySeries,
 ) -> None:
     recommends = [answer for answer in soaked if answer.kind == "recommend"]
     minutes = wall_s / 60
@@ -107,10 +125,10 @@ def report(
     started = retrains[202]
     note = f"{retrains[409]} refused 409 while one ran" if retrains[409] else ""
     row("retrains requested (one per interval)", started, "retrains", note=note)
-    jobs = _retrain_jobs(server)
     for status, count in sorted(Counter(job["status"] for job in jobs).items()):
         row(f"retrain jobs {status}", count, "jobs")
-    before, peak, after = memory
+    before, after = series.readings[0][1], series.readings[-1][1]
+    peak = {pid: max(r.get(pid, 0) for _, r in series.readings) for pid in series.pids()}
     for pid in sorted(before):
         if pid not in after:
             row(f"worker {pid} replaced during the soak", 1, "", at_most(0))
@@ -119,6 +137,7 @@ def report(
         row(f"worker {pid}: resident memory at end", after[pid] / GIB, "GB", at_most(1.5))
         row(f"worker {pid}: peak during the soak", peak[pid] / GIB, "GB", at_most(1.5))
         row(f"worker {pid}: end / start", after[pid] / before[pid], "", at_most(1.1))
+        row(f"worker {pid}: end / middle", series.second_half_growth(pid) or 0.0, "")
     stored = read_stored(sqlite_url(server.data_dir / "scanhd.db"), server.data_dir / "photos")
     accounts = account_rows(every, stored)
     section("soak: every stored row accounted for (warm-up included)")
@@ -153,6 +172,9 @@ def main() -> None:
     parser.add_argument(
         "--retrain-every-minutes", type=float, default=5.0, help="retrain requested this often"
     )
+    parser.add_argument(
+        "--out", type=Path, default=Path("reports/soak"), help="where the memory series goes"
+    )
     arguments = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="scanhd-soak-") as temporary:
         service_dir = Path(temporary)
@@ -164,6 +186,7 @@ def main() -> None:
                 default_world(arguments.data_dir),
                 arguments.minutes,
                 60 * arguments.retrain_every_minutes,
+                arguments.out,
             )
 
 
