@@ -1,4 +1,4 @@
-"""Memory freed after a large photo goes back to the system.
+"""Memory freed after a large photo, or a large reference replaced, goes back to the system.
 
 glibc raises its mmap threshold whenever a large block is freed, so once a large photo has been
 decoded, the 16 MB blocks Pillow builds the next one from come from per-thread heaps that keep
@@ -22,3 +22,14 @@ def return_large_blocks() -> bool:
     except (OSError, AttributeError):
         return False
     return bool(mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES))
+
+
+def release_free_memory() -> bool:
+    """Give the free pages of every malloc arena back to the system (glibc ``malloc_trim``): a
+    replaced reference of a hundred MB leaves its holes in the arena of the thread that loaded
+    it, which the next requests fill only in part. False where there is no glibc."""
+    try:
+        malloc_trim = ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError):
+        return False
+    return bool(malloc_trim(0))

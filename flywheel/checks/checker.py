@@ -85,7 +85,8 @@ class ConsistencyChecker:
         if len(reference) != len(embeddings):
             raise ValueError(f"{len(reference)} triplets but {len(embeddings)} embedding rows")
         self._reference = tuple(reference)
-        self._embeddings = embeddings
+        self._images = embeddings.images
+        self._distinct_texts, self._text_of_row = distinct_rows(embeddings.texts)
         self._labels = level_indices(self.profile, reference)
         keys = [_key(triplet) for triplet in reference]
         if len(set(keys)) < 2:
@@ -112,6 +113,13 @@ class ConsistencyChecker:
         self._memories: ScanHDRecommender | None = None
         return self
 
+    def __setstate__(self, state: dict[str, object]) -> None:
+        embeddings = state.pop("_embeddings", None)
+        self.__dict__.update(state)
+        if isinstance(embeddings, Embeddings):  # a reference stored before texts were distinct
+            self._images = embeddings.images
+            self._distinct_texts, self._text_of_row = distinct_rows(embeddings.texts)
+
     def fit_whole(self) -> ConsistencyChecker:
         """Fit now what checking a triplet outside the reference needs (memories and object
         recogniser on the whole reference), which :meth:`check` would otherwise fit on first
@@ -123,8 +131,11 @@ class ConsistencyChecker:
     def reference_texts(self) -> dict[str, FloatArray]:
         """The embedding of each instruction of the reference: a triplet that repeats one is
         checked without encoding it again (a plant's instructions repeat)."""
-        texts = self._embeddings.texts
-        return {triplet.instruction: texts[row] for row, triplet in enumerate(self._reference)}
+        texts, text_of_row = self._distinct_texts, self._text_of_row
+        return {
+            triplet.instruction: texts[text_of_row[row]]
+            for row, triplet in enumerate(self._reference)
+        }
 
     def check(self, triplets: Sequence[Triplet], embeddings: Embeddings) -> list[SampleReport]:
         """One report per triplet, every criterion in :class:`Criterion` order."""
@@ -226,9 +237,9 @@ class ConsistencyChecker:
         reference = self._row_of.get(triplet.id, -1)
         if reference < 0 or self._reference[reference].instruction != triplet.instruction:
             return -1
-        same = np.array_equal(
-            self._embeddings.images[reference], embeddings.images[row]
-        ) and np.array_equal(self._embeddings.texts[reference], embeddings.texts[row])
+        same = np.array_equal(self._images[reference], embeddings.images[row]) and np.array_equal(
+            self._distinct_texts[self._text_of_row[reference]], embeddings.texts[row]
+        )
         return reference if same else -1
 
     def _cross_view(self, triplets: Sequence[Triplet], predicted: IntArray) -> list[CheckResult]:
@@ -272,7 +283,7 @@ class ConsistencyChecker:
         if self._recogniser is None:
             labelled = [row for row, t in enumerate(self._reference) if t.object is not None]
             self._recogniser = ObjectRecogniser(self._object_labels).fit(
-                self._embeddings.images[labelled],
+                self._images[labelled],
                 [str(self._reference[row].object) for row in labelled],
             )
         return self._recogniser
@@ -282,11 +293,27 @@ class ConsistencyChecker:
             valid = np.flatnonzero((self._labels >= 0).all(axis=1))
             self._memories = fit_memories(
                 self.profile,
-                self._embeddings.rows(valid),
+                Embeddings(self._images[valid], self._distinct_texts[self._text_of_row[valid]]),
                 self._labels[valid],
                 self.config.memories,
             )
         return self._memories
+
+
+def distinct_rows(values: FloatArray) -> tuple[FloatArray, IntArray]:
+    """The distinct rows of ``values`` (bit for bit, in order of first appearance) and each
+    row's index among them. A plant's instructions repeat: a reference of 4,600 samples holds a
+    few instruction embeddings, not 4,600 copies of them (44 of its 100 MB on the default world).
+    """
+    index_of: dict[bytes, int] = {}
+    first_rows: list[int] = []
+    of_row = np.empty(len(values), dtype=np.int64)
+    for row, value in enumerate(values):
+        index = index_of.setdefault(value.tobytes(), len(index_of))
+        if index == len(first_rows):
+            first_rows.append(row)
+        of_row[row] = index
+    return values[first_rows], of_row
 
 
 def level_indices(profile: SensorProfile, triplets: Sequence[Triplet]) -> IntArray:

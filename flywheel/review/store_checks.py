@@ -34,6 +34,7 @@ from flywheel.store.embeddings import image_embeddings, text_embeddings
 from flywheel.store.models import Sample
 from flywheel.store.photos import PhotoStore
 from flywheel.store.vocabulary import SampleStatus, Split
+from scanhd.allocator import release_free_memory
 from scanhd.arrays import FloatArray
 from scanhd.encoders.base import Encoder
 from scanhd.encoders.threads import background
@@ -92,6 +93,8 @@ class StoreChecker:
             logger.error("stored consistency reference %d is not a checker, ignored", newest.id)
             return
         self._use(checker, newest.id)
+        del data, checker  # the old reference is gone with the swap; its pages go back now
+        release_free_memory()
         logger.info("consistency reference %d in use (%d samples)", newest.id, newest.samples)
 
     def update_reference(self) -> bool:

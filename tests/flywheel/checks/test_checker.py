@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from flywheel.checks.checker import ConsistencyChecker
@@ -183,3 +185,39 @@ def test_every_report_names_the_memories_closest_call(
     assert closest is not None and closest.parameter in names and closest.margin >= 0
     recorded = report.to_json()["checks"][list(Criterion).index(Criterion.LABEL_ERROR)]
     assert recorded["margin"] == {"parameter": closest.parameter, "margin": closest.margin}
+
+
+def test_a_stored_reference_holds_each_distinct_instruction_embedding_once(
+    checker: ConsistencyChecker, small_triplets: tuple[Triplet, ...], small_embeddings: Embeddings
+) -> None:
+    # Instructions repeat: one copy per sample was 44 of the default world's 100 MB reference,
+    # loaded by every web worker after every retrain.
+    stored = pickle.loads(pickle.dumps(checker, protocol=pickle.HIGHEST_PROTOCOL))
+    texts = stored.reference_texts()
+    distinct = {triplet.instruction for triplet in small_triplets}
+    assert texts.keys() == distinct and len(distinct) < len(small_triplets) / 10
+    held = {id(array.base): array.base for array in texts.values()}
+    assert (
+        sum(base.nbytes for base in held.values())
+        == len(distinct) * texts[small_triplets[0].instruction].nbytes
+    )
+    for row, triplet in enumerate(small_triplets):
+        assert np.array_equal(texts[triplet.instruction], small_embeddings.texts[row])
+
+
+def test_a_reference_stored_with_a_text_row_per_sample_checks_as_before(
+    profile: SensorProfile, small_triplets: tuple[Triplet, ...], small_embeddings: Embeddings
+) -> None:
+    # References stored before the distinct rows keep working until the next fit replaces them.
+    checker = ConsistencyChecker(profile).fit(small_triplets, small_embeddings).fit_whole()
+    earlier = ConsistencyChecker.__new__(ConsistencyChecker)
+    layout = dict(vars(checker))
+    for name in ("_images", "_distinct_texts", "_text_of_row"):
+        del layout[name]
+    earlier.__dict__.update(layout, _embeddings=small_embeddings)
+    loaded = pickle.loads(pickle.dumps(earlier, protocol=pickle.HIGHEST_PROTOCOL))
+    seen = small_triplets[0]
+    batch = [*small_triplets[:5], Triplet("feedback-9", seen.instruction, seen.parameters)]
+    rows = small_embeddings.rows([0, 1, 2, 3, 4, 0])
+    assert loaded.check(batch, rows) == checker.check(batch, rows)
+    assert loaded.reference_texts().keys() == checker.reference_texts().keys()

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import gc
 import pickle
+import weakref
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -114,3 +116,37 @@ def test_an_instruction_is_encoded_once_for_the_checks_and_not_at_all_when_the_r
     for checker in (worker, web):
         verdicts = [[(r["name"], r["passed"]) for r in results[checker, i]] for i in queued]
         assert verdicts == expected
+
+
+def test_a_web_worker_frees_the_reference_it_replaces_and_gives_the_memory_back(
+    sessions: sessionmaker[Session],
+    profile: SensorProfile,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Each retrain brings a new reference of tens of MB to every web worker: the one it replaces
+    # must be gone at the swap (not left to the cycle collector) and its pages handed back.
+    photos = DirectoryPhotoStore(tmp_path / "photos")
+    encoder = build_encoder("lite")
+    add_samples(sessions, photos, KNOWN * 3, canonical=True, first_seed=0)
+    worker = StoreChecker(sessions, encoder, profile, photos)
+    assert worker.update_reference()
+    web = StoreChecker(sessions, encoder, profile, photos)
+    released: list[int | None] = []
+    monkeypatch.setattr(
+        "flywheel.review.store_checks.release_free_memory",
+        lambda: released.append(web.reference_id) or True,
+    )
+    web.sync()
+    first = web.reference_id
+    replaced = weakref.ref(web._checker)
+    add_samples(sessions, photos, KNOWN, canonical=True, first_seed=100)
+    assert worker.update_reference()
+    gc.disable()
+    try:
+        web.sync()
+        assert replaced() is None
+    finally:
+        gc.enable()
+    assert web.reference_id == worker.reference_id != first
+    assert released == [first, web.reference_id]  # after each swap, the new one in use
