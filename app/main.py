@@ -14,16 +14,16 @@ from threadpoolctl import threadpool_limits
 
 from app.api import feedback, models, ops, recommend, recommendations, review, samples
 from app.api.review_groups import router as review_groups_router
-from app.cors import PhotoCORSMiddleware
 from app.errors import install_error_handlers
-from app.limits import BodyLimitMiddleware
-from app.load_shedding import LoadSheddingMiddleware
-from app.observability import ObservabilityMiddleware, configure_logging
+from app.middleware.cors import PhotoCORSMiddleware
+from app.middleware.limits import BodyLimitMiddleware
+from app.middleware.load_shedding import LoadSheddingMiddleware
+from app.middleware.observability import ObservabilityMiddleware, configure_logging
+from app.middleware.security_headers import SecurityHeadersMiddleware
 from app.openapi import profile_document
 from app.process_state import build_process_state
 from app.recommending import Recommending
 from app.registry import ModelRegistry
-from app.security_headers import SecurityHeadersMiddleware
 from app.settings import Settings, get_settings
 from app.state import ServiceState
 from app.storable import storable_request

@@ -1,6 +1,6 @@
 """The HTTP server program ``scanhd serve`` replaces itself with once the store is prepared:
 ``python -m app.server --host H --port P --workers N [--run-worker]`` (with ``--run-worker`` it
-also supervises one ``scanhd worker``, :mod:`app.worker_process`).
+also supervises one ``scanhd worker``, :mod:`app.worker.supervised`).
 
 With several workers, uvicorn's supervisor starts each worker (the first ones and every
 replacement of one that died) from a multiprocessing *spawn* context: a fresh interpreter that
@@ -30,7 +30,7 @@ import uvicorn._subprocess
 from uvicorn.config import STARTUP_FAILURE
 from uvicorn.supervisors.multiprocess import Multiprocess, Process
 
-from app.worker_process import WorkerProcess
+from app.worker.supervised import WorkerProcess
 
 logger = logging.getLogger("uvicorn.error")
 
@@ -50,7 +50,7 @@ is noticed within half a second)."""
 LOG_CONFIG: dict[str, Any] = {
     "version": 1,
     "disable_existing_loggers": False,
-    "formatters": {"json": {"()": "app.observability.JsonFormatter"}},
+    "formatters": {"json": {"()": "app.middleware.observability.JsonFormatter"}},
     "handlers": {"stderr": {"class": "logging.StreamHandler", "formatter": "json"}},
     "loggers": {"uvicorn": {"handlers": ["stderr"], "level": "INFO", "propagate": False}},
 }

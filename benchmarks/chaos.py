@@ -167,7 +167,7 @@ def worker_processes(server: Server) -> list[int]:
         with contextlib.suppress(OSError):
             parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])
             command = (stat.parent / "cmdline").read_bytes().split(b"\0")
-            if parent == server.process.pid and b"app.worker" in command:
+            if parent == server.process.pid and b"app.worker.loop" in command:
                 found.append(int(stat.parent.name))
     return found
 

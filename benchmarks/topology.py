@@ -31,7 +31,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from app.worker import POLL_S
+from app.worker.loop import POLL_S
 from benchmarks.cell_path import PAIRS, cell_pairs
 from benchmarks.figures import at_most, percentiles_ms, row, section
 from benchmarks.load import CONTENT_TYPE, multipart, numbered

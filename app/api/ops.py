@@ -10,7 +10,7 @@ from sqlalchemy.exc import SQLAlchemyError
 from app.deps import StateDep
 from app.error_responses import errors
 from app.errors import error_body
-from app.observability import METRICS_CONTENT_TYPE, render_metrics
+from app.middleware.observability import METRICS_CONTENT_TYPE, render_metrics
 from app.schemas import Health, Readiness
 from app.state import ServiceState
 from flywheel.review.queue import depth_by_status

@@ -17,7 +17,7 @@ from starlette.formparsers import MultiPartException
 from app.deps import CellCaller, StateDep
 from app.error_responses import errors
 from app.errors import InvalidRequestError, UnsupportedMediaTypeError
-from app.observability import RECOMMENDATIONS
+from app.middleware.observability import RECOMMENDATIONS
 from app.openapi import ANSWER_EXAMPLE_REFERENCE
 from app.public import recommendation_public
 from app.recommending import RecommendInput

@@ -63,6 +63,7 @@ def _retrain(arguments: argparse.Namespace) -> None:
             settings.sensor_profile(),
             build_photo_store(settings, sessions.kw["bind"]),
             settings.retrain_policy(),
+            cache=EmbeddingCache(settings.data_dir / "embeddings", encoder),
         )
         job = retrainer.run(
             RetrainKind.FULL if arguments.full else RetrainKind.INCREMENTAL, "command line"

@@ -131,7 +131,7 @@ def _prepare_and_show_key(settings: Settings, quiet: bool) -> None:
 
 
 def _worker(arguments: argparse.Namespace) -> None:
-    from app.worker import run_worker  # the encoder's libraries only for this command
+    from app.worker.loop import run_worker  # the encoder's libraries only for this command
 
     run_worker(command_settings())
 

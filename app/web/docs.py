@@ -9,7 +9,7 @@ from fastapi import APIRouter
 from fastapi.responses import FileResponse
 from swagger_ui_bundle import swagger_ui_path
 
-from app.security_headers import DOCS_PATH
+from app.middleware.security_headers import DOCS_PATH
 from flywheel.errors import NotFoundError
 
 STATIC = Path(__file__).resolve().parent / "static"

@@ -22,7 +22,7 @@ from app.main import create_app
 from app.process_state import ProcessState
 from app.settings import Settings
 from app.state import ServiceState
-from app.worker import FlywheelWorker
+from app.worker.loop import FlywheelWorker
 from flywheel.store import keys, versions
 from flywheel.store.database import make_engine, session_factory, sqlite_url, transaction, upgrade
 from flywheel.store.models import PhotoChunk

@@ -11,7 +11,7 @@ import pytest
 from prometheus_client.parser import text_string_to_metric_families
 from sqlalchemy import select
 
-from app.live_reviews import LiveReviewTriage
+from app.worker.live_reviews import LiveReviewTriage
 from flywheel.review.live import WINDOW
 from flywheel.store.models import RecommendationRecord, ReviewItem, utc_now
 from scanhd import artifact

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from httpx import Response
 
-from app.worker import POLL_S
+from app.worker.loop import POLL_S
 from flywheel.store.database import upgrade
 from tests.app.service.conftest import Artifact, register, role_keys, running, worker_beside
 from tests.postgres import running_server

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from app.observability import JsonFormatter
+from app.middleware.observability import JsonFormatter
 from flywheel.store import samples
 from flywheel.store.database import make_engine, session_factory, transaction
 from flywheel.store.models import utc_now

@@ -36,10 +36,10 @@ from dataclasses import dataclass
 from sqlalchemy.exc import SQLAlchemyError
 from threadpoolctl import threadpool_limits
 
-from app.live_reviews import LiveReviewTriage
-from app.observability import configure_logging
+from app.middleware.observability import configure_logging
 from app.process_state import ProcessState, build_process_state
 from app.settings import Settings, get_settings
+from app.worker.live_reviews import LiveReviewTriage
 from flywheel.errors import ConflictError
 from flywheel.retraining import Retrainer, Started, claim, enqueue, requeue
 from flywheel.review.store_checks import StoreChecker
@@ -47,6 +47,7 @@ from flywheel.store.models import RetrainJob
 from flywheel.store.notifications import RETRAIN_CHANNEL, Listener
 from flywheel.store.retrain_jobs import settled_since_last_start
 from flywheel.store.vocabulary import RetrainKind
+from scanhd.encoders.cache import EmbeddingCache
 
 logger = logging.getLogger("scanhd.worker")
 
@@ -90,7 +91,12 @@ class FlywheelWorker:
         self._name = f"worker {socket.gethostname()}:{os.getpid()}"
         self._policy = self._settings.retrain_policy()
         self.retrainer = Retrainer(
-            base.sessions, base.encoder, base.profile, base.photos, self._policy
+            base.sessions,
+            base.encoder,
+            base.profile,
+            base.photos,
+            self._policy,
+            cache=EmbeddingCache(self._settings.data_dir / "embeddings", base.encoder),
         )
         self.checker = StoreChecker(base.sessions, base.encoder, base.profile, base.photos)
         self.triage = LiveReviewTriage(base.sessions, self._settings.review_live_per_hour)
@@ -248,7 +254,7 @@ def run_worker(settings: Settings, *, stop_with_parent: bool = False) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m app.worker", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m app.worker.loop", description=__doc__)
     parser.add_argument(
         "--stop-with-parent", action="store_true", help="stop when the parent process ends"
     )

@@ -1,4 +1,5 @@
-"""The live review triage: run by ``scanhd worker`` (:mod:`app.worker`), never the request path.
+"""The live review triage: run by ``scanhd worker`` (:mod:`app.worker.loop`), never the
+request path.
 
 A request stores its flagged answer as pending and returns; the worker decides it once its
 window has closed (:mod:`flywheel.review.live`) and counts the answers kept out of the queue.
@@ -14,7 +15,7 @@ from datetime import datetime
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.observability import LIVE_ANSWERS_NOT_QUEUED
+from app.middleware.observability import LIVE_ANSWERS_NOT_QUEUED
 from flywheel.review.live import triage
 from flywheel.store.models import utc_now
 from flywheel.store.vocabulary import Triage

@@ -49,7 +49,7 @@ class WorkerProcess:
                 # Its own process group: a Ctrl-C meant for the server reaches the worker only
                 # through stop(), so it is not restarted by mistake.
                 process = subprocess.Popen(
-                    [sys.executable, "-m", "app.worker", "--stop-with-parent"],
+                    [sys.executable, "-m", "app.worker.loop", "--stop-with-parent"],
                     start_new_session=True,
                 )
                 self._process = process
