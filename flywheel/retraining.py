@@ -18,7 +18,7 @@ from __future__ import annotations
 import logging
 import uuid
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import timedelta
 from typing import Any
 
@@ -30,7 +30,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from flywheel.errors import ConflictError, ModelUnavailableError
 from flywheel.store import leases, versions
 from flywheel.store.database import transaction
-from flywheel.store.embeddings import image_embeddings, text_embeddings
+from flywheel.store.embeddings import image_embeddings, relit_image_embeddings, text_embeddings
 from flywheel.store.models import Contribution, RetrainJob, Sample, new_id, utc_now
 from flywheel.store.notifications import RETRAIN_CHANNEL, notify
 from flywheel.store.photos import PhotoStore
@@ -45,6 +45,8 @@ from flywheel.store.vocabulary import (
 from scanhd import artifact
 from scanhd.arrays import BoolArray, Float64Array, FloatArray
 from scanhd.encoders.base import Encoder
+from scanhd.encoders.cache import EmbeddingCache
+from scanhd.hyperparameters import Hyperparameters
 from scanhd.intent.annotations import Annotations
 from scanhd.profile import SensorProfile
 from scanhd.recommender import ScanHDRecommender
@@ -84,6 +86,8 @@ class Batch:
     targets: np.ndarray
     annotations: Annotations
     keys: list[str | None]
+    photos: list[str]
+    """Each sample's photo (its sha256 in the photo store)."""
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -101,7 +105,11 @@ class Started:
 
 class Retrainer:
     """Runs retrains against the store: one :func:`claim` took from the queue (what ``scanhd
-    worker`` does), or one of its own now (:meth:`run`, ``scanhd retrain``)."""
+    worker`` does), or one of its own now (:meth:`run`, ``scanhd retrain``).
+
+    ``cache`` (of ``encoder``) keeps the relit photos' embeddings that a full retrain of a model
+    with ``relit_views`` computes; stored photos' own embeddings are kept on their samples.
+    """
 
     def __init__(
         self,
@@ -110,11 +118,14 @@ class Retrainer:
         profile: SensorProfile,
         photos: PhotoStore,
         policy: RetrainPolicy | None = None,
+        *,
+        cache: EmbeddingCache,
     ) -> None:
         self._sessions = sessions
         self._encoder = encoder
         self._profile = profile
         self._photos = photos
+        self._cache = cache
         self._policy = policy or RetrainPolicy()
         self._texts: dict[str, FloatArray] = {}
         # The held-out batch and the last candidate's answers on it: the next incremental
@@ -317,10 +328,27 @@ class Retrainer:
             # retrained on what the parent's readers read.
             candidate.fit_on_encoder_of(parent, data.images, data.texts, data.targets)
         else:
-            candidate.fit(data.images, data.texts, data.targets, data.annotations)
+            annotations = self._with_relit_photos(data, candidate.hyperparameters)
+            candidate.fit(data.images, data.texts, data.targets, annotations)
         candidate.copy_review_thresholds(parent)
         changes = {"learned": len(data), "unlearned": 0, "needs_full_retrain": 0}
         return candidate, changes, [(sid, ContributionAction.LEARNED, None) for sid in data.ids]
+
+    def _with_relit_photos(self, data: Batch, hyperparameters: Hyperparameters) -> Annotations:
+        """The batch's annotations with the relit photos a slots reader of ``hyperparameters``
+        learns from beside the photos (none when it asks for none)."""
+        if hyperparameters.encoding != "slots" or not hyperparameters.relit_views:
+            return data.annotations
+        with self._sessions() as session:
+            relit = relit_image_embeddings(
+                session,
+                data.photos,
+                self._cache,
+                self._photos,
+                hyperparameters.relit_views,
+                hyperparameters.relighting_strength,
+            )
+        return replace(data.annotations, relit_images=relit)
 
     def _rejected(self, learned: set[str]) -> list[str]:
         if not learned:
@@ -380,6 +408,7 @@ class Retrainer:
             targets,
             annotations,
             [row.key for row in rows],
+            [row.photo_sha256 for row in rows],
         )
 
     def _right(self, recommender: ScanHDRecommender, holdout: Batch) -> Right:

@@ -1,16 +1,19 @@
-"""Embeddings of stored samples: photos (kept on the sample once computed) and instructions."""
+"""Embeddings of stored samples: photos (kept on the sample once computed), their relit
+variants (kept in the embedding cache) and instructions."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
 import numpy as np
+from PIL import Image
 from sqlalchemy.orm import Session
 
 from flywheel.store.models import Sample
 from flywheel.store.photos import PhotoStore
 from scanhd.arrays import FloatArray
 from scanhd.encoders.base import Encoder
+from scanhd.encoders.cache import EmbeddingCache
 from scanhd.images import decode_image
 
 TEXT_CACHE_LIMIT = 50_000
@@ -34,6 +37,26 @@ def image_embeddings(
     if not rows:
         return np.zeros((0, encoder.image_dim), dtype=np.float32)
     return np.stack([np.frombuffer(row.image_embedding or b"", dtype=np.float32) for row in rows])
+
+
+def relit_image_embeddings(
+    session: Session,
+    photo_sha256s: Sequence[str],
+    cache: EmbeddingCache,
+    photos: PhotoStore,
+    count: int,
+    strength: float,
+) -> FloatArray:
+    """Stored photos ``(n,)`` under ``count`` generic room-light changes of ``strength``
+    ``(n, count, d_o)`` (:meth:`~scanhd.encoders.cache.EmbeddingCache.embed_relit_photos`): a
+    photo is read from the store only when one of its variants is not cached yet."""
+
+    def decode(digest: bytes) -> Image.Image:
+        data, _ = photos.read(session, digest.hex())
+        return decode_image(data, min_size=cache.encoder.decode_size)
+
+    digests = [bytes.fromhex(sha256) for sha256 in photo_sha256s]
+    return cache.embed_relit_photos(digests, decode, count, strength)
 
 
 def text_embeddings(

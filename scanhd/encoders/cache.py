@@ -98,6 +98,28 @@ class EmbeddingCache:
         """
         digests = [hashlib.sha256(read_image_bytes(Path(path))).digest() for path in paths]
         sources = dict(zip(digests, (Path(path) for path in paths), strict=True))
+        return self.embed_relit_photos(
+            digests,
+            lambda digest: _decode(sources[digest], digest, self.encoder.decode_size),
+            count,
+            strength,
+            progress=progress,
+            batch_size=batch_size,
+        )
+
+    def embed_relit_photos(
+        self,
+        digests: Sequence[bytes],
+        decode: Callable[[bytes], Image.Image],
+        count: int,
+        strength: float,
+        *,
+        progress: bool = False,
+        batch_size: int = 64,
+    ) -> FloatArray:
+        """:meth:`embed_relit_images` of photos named by the sha256 ``digests`` of their bytes,
+        wherever they are kept: ``decode`` gives a digest's photo decoded to at least the
+        encoder's ``decode_size``, and is called only for photos with a variant not cached."""
         width, height = self.encoder.decode_size
         input_size = (width // DECODE_MARGIN, height // DECODE_MARGIN)
         variants = [
@@ -106,13 +128,14 @@ class EmbeddingCache:
 
         def compute(batch: list[bytes]) -> FloatArray:
             relit = []
+            decoded: tuple[bytes, Image.Image] | None = None
             for variant in batch:
                 digest, index = variant[:32], int.from_bytes(variant[32:], "big")
-                image = _decode(sources[digest], digest, self.encoder.decode_size)
-                factor = min(image.width // input_size[0], image.height // input_size[1])
-                if factor > 1:
-                    image = image.reduce(factor)
-                relit.append(relit_variant(image, digest, index, strength))
+                if decoded is None or decoded[0] != digest:  # a photo's variants come together
+                    image = decode(digest)
+                    factor = min(image.width // input_size[0], image.height // input_size[1])
+                    decoded = (digest, image.reduce(factor) if factor > 1 else image)
+                relit.append(relit_variant(decoded[1], digest, index, strength))
             return self.encoder.encode_images(relit)
 
         kind = f"photo-relit:{RELIGHTING_VERSION}:{strength!r}"

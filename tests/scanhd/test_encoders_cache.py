@@ -304,3 +304,26 @@ def test_relit_photos_are_embedded_per_variant_cached_and_reproducible(
     stronger = cache.embed_relit_images(paths, 1, 2.0)
     assert counting.images_seen == 12 + 3
     assert not np.array_equal(stronger[:, 0], relit[:, 0])
+
+
+def test_relit_photos_named_by_content_share_the_entries_of_their_files(
+    tmp_path: Path, counting: CountingEncoder, photos: list[Path]
+) -> None:
+    # A store keeps photos by the sha256 of their bytes, not as files: the same variants, each
+    # photo decoded once for all of its variants and not at all when they are cached.
+    digests = [hashlib.sha256(path.read_bytes()).digest() for path in photos]
+    source = dict(zip(digests, photos, strict=True))
+    decoded: list[bytes] = []
+
+    def decode(digest: bytes) -> Image.Image:
+        decoded.append(digest)
+        return Image.open(source[digest]).convert("RGB")
+
+    cache = EmbeddingCache(tmp_path / "cache", counting)
+    relit = cache.embed_relit_photos(digests, decode, 2, 1.0)
+    assert decoded == digests
+    reopened = EmbeddingCache(tmp_path / "cache", counting)
+    np.testing.assert_array_equal(reopened.embed_relit_images(photos, 2, 1.0), relit)
+    assert counting.images_seen == 2 * len(photos)
+    np.testing.assert_array_equal(reopened.embed_relit_photos(digests, decode, 2, 1.0), relit)
+    assert decoded == digests

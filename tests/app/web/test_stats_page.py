@@ -17,6 +17,7 @@ from sqlalchemy import func, select
 from flywheel.retraining import Retrainer
 from flywheel.store.database import transaction
 from flywheel.store.models import RetrainJob, ReviewItem, Sample
+from scanhd.encoders.cache import EmbeddingCache
 from scanhd.profile import SensorProfile
 from tests.app.service.conftest import Artifact, Service, register, role_keys, running
 from tests.app.web.conftest import queue_saturated_scan, review_item_of
@@ -101,7 +102,8 @@ def test_the_figures_and_charts_follow_verdicts_and_a_retrain(
         assert answer.status_code == 200, answer.text
     add_holdout_samples(service, world_photos[3:], 2)
     state = service.state
-    job = Retrainer(state.sessions, state.encoder, state.profile, state.photos).run(
+    cache = EmbeddingCache(service.data_dir / "embeddings", state.encoder)
+    job = Retrainer(state.sessions, state.encoder, state.profile, state.photos, cache=cache).run(
         "incremental", "test"
     )
     assert job.candidate_version is not None, job.report
