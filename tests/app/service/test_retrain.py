@@ -17,7 +17,7 @@ from typing import Any
 import httpx
 import pytest
 
-from app import worker
+from app.worker import loop as worker_loop
 from flywheel.store.database import transaction, upgrade
 from tests import canonical
 from tests.app.service.conftest import (
@@ -110,7 +110,7 @@ def test_on_postgresql_a_queued_retrain_wakes_the_worker_long_before_its_poll(
     photo: bytes,
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    monkeypatch.setattr(worker, "POLL_S", LONG_POLL_S)
+    monkeypatch.setattr(worker_loop, "POLL_S", LONG_POLL_S)
     url = postgres.create_database()
     upgrade(url)
     register(url, model, active=model.version)
