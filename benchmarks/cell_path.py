@@ -13,13 +13,11 @@ runs it alone, on a service of its own started as that one is.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import json
 import os
 import subprocess
 import sys
-import tempfile
 import time
 from collections import Counter
 from collections.abc import Iterator, Sequence
@@ -33,10 +31,12 @@ from benchmarks.figures import at_least, at_most, percentiles_ms, row, section
 from benchmarks.serving import (
     HOST,
     WORKERS,
+    Server,
     free_port,
-    link_shared_data,
+    fresh_service_dir,
     listening_pids,
     running_server,
+    speed_arguments,
 )
 from flywheel.synth.world import default_world
 
@@ -242,30 +242,29 @@ def report(phases: dict[str, dict[int, Phase]], workers: int) -> None:
         row(f"concurrency 1: {stage} (Server-Timing)", mean, "ms")
 
 
+def bench_cell_path_of(
+    server: Server, source: Path, service_dir: Path, phase_seconds: float
+) -> None:
+    """:func:`bench_cell_path` against ``server``, its floor on a free port beside it."""
+    bench_cell_path(
+        server.url,
+        server.port,
+        server.cell_key,
+        free_port(),
+        WORKERS,
+        default_world(source),
+        service_dir,
+        phase_seconds,
+    )
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument(
-        "--data-dir", type=Path, default=Path("var"), help="the world and embeddings to reuse"
-    )
-    parser.add_argument(
-        "--phase-seconds", type=float, default=20.0, help="length of each speed phase"
-    )
-    arguments = parser.parse_args()
-    source = arguments.data_dir
-    with tempfile.TemporaryDirectory(prefix="scanhd-bench-") as temporary:
-        service_dir = Path(temporary)
-        link_shared_data(source, service_dir)
-        with running_server(service_dir) as server:
-            bench_cell_path(
-                server.url,
-                server.port,
-                server.cell_key,
-                free_port(),
-                WORKERS,
-                default_world(source),
-                service_dir,
-                arguments.phase_seconds,
-            )
+    arguments = speed_arguments(__doc__)
+    with (
+        fresh_service_dir(arguments.data_dir) as service_dir,
+        running_server(service_dir) as server,
+    ):
+        bench_cell_path_of(server, arguments.data_dir, service_dir, arguments.phase_seconds)
 
 
 if __name__ == "__main__":

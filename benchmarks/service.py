@@ -18,12 +18,10 @@ The soak (memory per worker, every stored row accounted for) is :mod:`benchmarks
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import http.client
 import itertools
 import json
-import tempfile
 import threading
 import time
 from collections import Counter
@@ -33,7 +31,7 @@ from pathlib import Path
 
 import httpx
 
-from benchmarks.cell_path import bench_cell_path, cpu_seconds
+from benchmarks.cell_path import bench_cell_path_of, cpu_seconds
 from benchmarks.figures import at_least, at_most, percentiles_ms, row, section
 from benchmarks.flywheel import bench_correction
 from benchmarks.serving import (
@@ -41,11 +39,11 @@ from benchmarks.serving import (
     WORKERS,
     Server,
     create_key,
-    free_port,
+    fresh_service_dir,
     get,
-    link_shared_data,
     post_json,
     running_server,
+    speed_arguments,
 )
 from flywheel.models import train_model
 from flywheel.store import versions
@@ -316,31 +314,13 @@ def _share(results: Sequence[Result], version: str) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument(
-        "--data-dir", type=Path, default=Path("var"), help="the world and embeddings to reuse"
-    )
-    parser.add_argument(
-        "--phase-seconds", type=float, default=20.0, help="length of each speed phase"
-    )
-    arguments = parser.parse_args()
+    arguments = speed_arguments(__doc__)
     source = arguments.data_dir
-    with tempfile.TemporaryDirectory(prefix="scanhd-bench-") as temporary:
-        service_dir = Path(temporary)
-        link_shared_data(source, service_dir)
+    with fresh_service_dir(source) as service_dir:
         bodies = request_bodies(default_world(source), 8)
         with running_server(service_dir) as server:
             bench_first_start(server)
-            bench_cell_path(
-                f"http://{HOST}:{server.port}",
-                server.port,
-                server.cell_key,
-                free_port(),
-                WORKERS,
-                default_world(source),
-                service_dir,
-                arguments.phase_seconds,
-            )
+            bench_cell_path_of(server, source, service_dir, arguments.phase_seconds)
             bench_activation(server, bodies, source)
             reviewer = create_key(server, "reviewer")
             bench_correction(server, server.cell_key, reviewer, server.admin_key)

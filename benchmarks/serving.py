@@ -9,6 +9,7 @@ workers a killed supervisor left behind.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import http.client
 import json
@@ -19,6 +20,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Iterator, Mapping
@@ -141,6 +143,27 @@ def link_shared_data(source: Path, service_dir: Path) -> None:
     (source / "embeddings").mkdir(parents=True, exist_ok=True)
     for name in ("world", "embeddings"):
         (service_dir / name).symlink_to((source / name).resolve(), target_is_directory=True)
+
+
+def speed_arguments(description: str | None) -> argparse.Namespace:
+    """The options the speed benchmarks share: the data to reuse and each phase's length."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument(
+        "--data-dir", type=Path, default=Path("var"), help="the world and embeddings to reuse"
+    )
+    parser.add_argument(
+        "--phase-seconds", type=float, default=20.0, help="length of each speed phase"
+    )
+    return parser.parse_args()
+
+
+@contextlib.contextmanager
+def fresh_service_dir(source: Path) -> Iterator[Path]:
+    """A temporary data dir for a service that reuses the world and embeddings under ``source``."""
+    with tempfile.TemporaryDirectory(prefix="scanhd-bench-") as temporary:
+        service_dir = Path(temporary)
+        link_shared_data(source, service_dir)
+        yield service_dir
 
 
 @contextlib.contextmanager
