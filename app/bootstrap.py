@@ -17,7 +17,7 @@ from sqlalchemy import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.photo_storage import build_photo_store
-from app.settings import Settings
+from app.settings import EMBEDDINGS_DIR, Settings
 from flywheel.importing import import_dataset, training_rows
 from flywheel.models import TrainedModel, train_model
 from flywheel.review.store_checks import StoreChecker
@@ -40,7 +40,6 @@ from scanhd.errors import ArtifactError, ScanHDError
 from scanhd.profile import DEFAULT_PROFILE, SensorProfile, load_profile
 from scanhd.training import TrainingConfig
 
-EMBEDDINGS = "embeddings"
 STORE = "store"
 """The bundle's ready store: a SQLite data dir (database and photos) with the model active and
 the world imported, copied by a first start on an empty SQLite data dir."""
@@ -146,7 +145,7 @@ def _train(
     if model is not None and baked is not None:
         # The bundle's embeddings of every photo and instruction: the import computes none.
         _copy_embeddings(baked.parent, settings.data_dir)
-    cache = EmbeddingCache(settings.data_dir / EMBEDDINGS, encoder)
+    cache = EmbeddingCache(settings.embeddings_dir(), encoder)
     if model is None:
         model = _train_on_training_keys(settings, dataset, profile, encoder, cache, progress)
     return _activate_and_import(
@@ -218,7 +217,7 @@ def bake(settings: Settings, bundle: Path, *, progress: bool = True) -> TrainedM
     encoder = build_encoder(
         settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
     )
-    cache = EmbeddingCache(bundle / EMBEDDINGS, encoder)
+    cache = EmbeddingCache(bundle / EMBEDDINGS_DIR, encoder)
     model = _train_on_training_keys(settings, dataset, profile, encoder, cache, progress)
     # The first start stores every photo's embedding, the held-out ones' too.
     cache.embed_images([sample.image for sample in dataset], progress=progress)
@@ -309,7 +308,7 @@ def _sqlite_file(settings: Settings) -> Path:
 
 
 def _copy_embeddings(bundle: Path, data_dir: Path) -> None:
-    shutil.copytree(bundle / EMBEDDINGS, data_dir / EMBEDDINGS, dirs_exist_ok=True)
+    shutil.copytree(bundle / EMBEDDINGS_DIR, data_dir / EMBEDDINGS_DIR, dirs_exist_ok=True)
 
 
 def _baked_model_file(settings: Settings) -> Path | None:

@@ -14,6 +14,9 @@ from flywheel.store.database import sqlite_url
 from scanhd.errors import ProfileError
 from scanhd.profile import DEFAULT_PROFILE, SensorProfile, load_profile
 
+EMBEDDINGS_DIR = "embeddings"
+"""The embedding cache's folder in a data directory (and in the image's baked bundle)."""
+
 
 class Settings(BaseSettings):
     """Everything a deployment may change; each field is ``SCANHD_<FIELD NAME>``."""
@@ -221,6 +224,10 @@ class Settings(BaseSettings):
 
     def resolved_database_url(self) -> str:
         return self.database_url or sqlite_url(self.data_dir / "scanhd.db")
+
+    def embeddings_dir(self) -> Path:
+        """The embedding cache every process of this deployment shares."""
+        return self.data_dir / EMBEDDINGS_DIR
 
 
 def get_settings() -> Settings:

@@ -39,7 +39,7 @@ def _check(arguments: argparse.Namespace) -> None:
         clip_model=settings.clip_model,
         clip_checkpoint=settings.clip_checkpoint,
     )
-    cache = EmbeddingCache(settings.data_dir / "embeddings", encoder)
+    cache = EmbeddingCache(settings.embeddings_dir(), encoder)
     config = CheckerConfig(folds=arguments.folds)
     result = check_dataset(data, profile, cache, config, progress=not arguments.quiet)
     failed = sum(not report.passed for report in result.reports)

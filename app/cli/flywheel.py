@@ -63,7 +63,7 @@ def _retrain(arguments: argparse.Namespace) -> None:
             settings.sensor_profile(),
             build_photo_store(settings, sessions.kw["bind"]),
             settings.retrain_policy(),
-            cache=EmbeddingCache(settings.data_dir / "embeddings", encoder),
+            cache=EmbeddingCache(settings.embeddings_dir(), encoder),
         )
         job = retrainer.run(
             RetrainKind.FULL if arguments.full else RetrainKind.INCREMENTAL, "command line"
@@ -130,7 +130,7 @@ def _import(arguments: argparse.Namespace) -> None:
     encoder = build_encoder(
         settings.encoder, clip_model=settings.clip_model, clip_checkpoint=settings.clip_checkpoint
     )
-    cache = EmbeddingCache(settings.data_dir / "embeddings", encoder)
+    cache = EmbeddingCache(settings.embeddings_dir(), encoder)
     images = cache.embed_images([sample.image for sample in dataset], progress=not arguments.quiet)
     with database_sessions() as sessions:
         photos = build_photo_store(settings, sessions.kw["bind"])

@@ -96,7 +96,7 @@ class FlywheelWorker:
             base.profile,
             base.photos,
             self._policy,
-            cache=EmbeddingCache(self._settings.data_dir / "embeddings", base.encoder),
+            cache=EmbeddingCache(self._settings.embeddings_dir(), base.encoder),
         )
         self.checker = StoreChecker(base.sessions, base.encoder, base.profile, base.photos)
         self.triage = LiveReviewTriage(base.sessions, self._settings.review_live_per_hour)
