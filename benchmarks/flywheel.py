@@ -55,11 +55,12 @@ def _bench_updates(data_dir: Path) -> None:
     encoder = LiteEncoder()
     cache = EmbeddingCache(data_dir / "embeddings", encoder)
     images, texts = embed_dataset(dataset, cache, progress=False)
-    annotations = annotate_dataset(dataset, encoder, cache)
+    config = TrainingConfig()
+    annotations = annotate_dataset(dataset, encoder, cache, config)
     keys = dataset.column("key")
     base, new = key_split(keys, 1 / len(set(keys)), seed=0)  # one key's 27 views are new
     started = time.perf_counter()
-    model = TrainingConfig().recommender(profile)
+    model = config.recommender(profile)
     model.fit(images[base], texts[base], dataset.targets[base], annotations.select(base))
     full_s = time.perf_counter() - started
     single = []

@@ -167,10 +167,16 @@ def _saved_hyperparameters(name: str, manifest: dict[str, Any]) -> Hyperparamete
     A model saved before the photo offsets existed projected through zero, one saved before
     the joint decoding decoded each parameter on its own, and one saved before the readouts
     read every memory from the whole hypervector; one saved before the slots encoding
-    projected the embeddings. A learning rate recorded by an older model is left out: it only
+    projected the embeddings, and one saved before relit photos existed fitted its photo reader
+    on the photos only. A learning rate recorded by an older model is left out: it only
     scaled every class hypervector (see :data:`~scanhd.hd.memory.STEP`).
     """
-    before = {"encoding": "projection", "image_offset": 0.0, "unknown_penalty": 0.0}
+    before = {
+        "encoding": "projection",
+        "image_offset": 0.0,
+        "unknown_penalty": 0.0,
+        "relit_views": 0,
+    }
     recorded = {**before, "readouts": "whole", **manifest["hyperparameters"]}
     recorded.pop("learning_rate", None)
     unknown = sorted(set(recorded) - {item.name for item in fields(Hyperparameters)})

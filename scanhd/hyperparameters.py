@@ -31,11 +31,12 @@ DEFAULT_READOUTS: Readouts = "by_driver"
 """Each memory read from the segments its parameter's driver names; chosen in "The projection
 encoding, in the order it was made" (docs/experiments.md). The slots encoding reads the whole
 hypervector whatever this says."""
-DEFAULT_RELIT_VIEWS = 0
-"""The photo reader learns from the training photos only, as before relit photos existed. On
-validation keys (seeds 0-2) 2 relit views (:mod:`scanhd.encoders.relighting`) gave 89.4 average
-and 74.4 all-five Exact in the row split and 85.7 and 68.2 with a lighting held out, against
-88.8, 72.9, 84.4 and 65.0 ("Relit training photos for the photo reader", docs/experiments.md)."""
+DEFAULT_RELIT_VIEWS = 2
+"""Each training photo also enters the photo reader's fit under 2 generic room-light changes
+(:mod:`scanhd.encoders.relighting`). On validation keys (seeds 0-2) this gave 89.4 average and
+74.4 all-five Exact in the row split and 85.7 and 68.2 with a lighting held out, against 88.8,
+72.9, 84.4 and 65.0 with the photos only ("Relit training photos for the photo reader",
+docs/experiments.md)."""
 DEFAULT_RELIGHTING_STRENGTH = 1.0
 """The ranges of :mod:`scanhd.encoders.relighting` as declared there: with 2 relit views the
 target's surface was read right on 78.0% of the views of a held-out lighting at strength 1,

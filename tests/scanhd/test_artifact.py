@@ -240,7 +240,7 @@ def saved_slots(
     tmp_path_factory: pytest.TempPathFactory, profile: SensorProfile, intent_world: IntentWorld
 ) -> tuple[Path, ScanHDRecommender]:
     world = intent_world
-    model = ScanHDRecommender(profile, Hyperparameters(dim=1024, epochs=3)).fit(
+    model = ScanHDRecommender(profile, Hyperparameters(dim=1024, epochs=3, relit_views=0)).fit(
         world.images, world.texts, world.targets, world.annotations
     )
     path = tmp_path_factory.mktemp("slots") / "slots.scanhd"
@@ -283,7 +283,7 @@ def test_a_model_whose_reader_learned_from_relit_photos_round_trips_and_says_so(
     model = ScanHDRecommender(profile, hyperparameters).fit(
         world.images, world.texts, world.targets, annotations
     )
-    plain = ScanHDRecommender(profile, Hyperparameters(dim=1024, epochs=3)).fit(
+    plain = ScanHDRecommender(profile, Hyperparameters(dim=1024, epochs=3, relit_views=0)).fit(
         world.images, world.texts, world.targets, world.annotations
     )
     photo_reader = "encoder.reader.photo.weights"

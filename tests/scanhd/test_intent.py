@@ -152,7 +152,7 @@ def test_a_region_seen_only_in_global_scans_gets_its_local_range_by_its_size(
     train, test = np.flatnonzero(~held), np.flatnonzero(held)
     local_large = world.targets[np.flatnonzero((regions == "whole") & (coverage == "local"))[0], 1]
 
-    model = ScanHDRecommender(profile, Hyperparameters(dim=2048, epochs=10)).fit(
+    model = ScanHDRecommender(profile, Hyperparameters(dim=2048, epochs=10, relit_views=0)).fit(
         world.images[train],
         world.texts[train],
         world.targets[train],
@@ -233,7 +233,7 @@ def test_slots_recommender_learns_interactions_the_projection_misses(
     profile: SensorProfile, world: IntentWorld, sides: tuple[np.ndarray, np.ndarray]
 ) -> None:
     train, test = sides
-    slots = ScanHDRecommender(profile, Hyperparameters(dim=2048, epochs=10)).fit(
+    slots = ScanHDRecommender(profile, Hyperparameters(dim=2048, epochs=10, relit_views=0)).fit(
         world.images[train],
         world.texts[train],
         world.targets[train],
