@@ -13,8 +13,8 @@ from app.errors import error_body
 from app.middleware.observability import METRICS_CONTENT_TYPE, render_metrics
 from app.schemas import Health, Readiness
 from app.state import ServiceState
-from flywheel.review.queue import depth_by_status
 from flywheel.store.database import check_connection
+from flywheel.store.review_items import depth_by_status
 
 router = APIRouter(tags=["operations"])
 

@@ -25,7 +25,7 @@ from flywheel.review.verdicts import FeedbackNote, VerdictInput
 from flywheel.store.database import transaction
 from flywheel.store.keys import Caller
 from flywheel.store.models import ReviewItem
-from flywheel.store.review_items import ItemRows, item_rows, items_rows
+from flywheel.store.review_items import ItemRows, get_item, item_rows, items_rows, list_queue
 
 router = APIRouter(prefix="/v1/review", tags=["review"])
 
@@ -50,7 +50,7 @@ def read_queue(
     limit: Annotated[int, Query(ge=1, le=200)] = 50,
     offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
 ) -> ReviewQueuePublic:
-    page = queue.list_queue(session, limit=limit, offset=offset)
+    page = list_queue(session, limit=limit, offset=offset)
     return ReviewQueuePublic(
         data=[rows_public(rows) for rows in items_rows(session, page.items)], count=page.count
     )
@@ -63,7 +63,7 @@ def read_queue(
     responses=errors(401, 403, 404, 503),
 )
 def read_item(item_id: str, session: SessionDep, caller: ReviewerCaller) -> ReviewItemPublic:
-    return item_public(session, queue.get_item(session, item_id))
+    return item_public(session, get_item(session, item_id))
 
 
 @router.post(

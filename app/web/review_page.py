@@ -45,7 +45,13 @@ from flywheel.review import groups, queue
 from flywheel.store.database import transaction
 from flywheel.store.keys import Caller
 from flywheel.store.models import Sample, Verdict
-from flywheel.store.review_items import item_rows, items_rows, last_group_decisions, last_verdict
+from flywheel.store.review_items import (
+    get_item,
+    item_rows,
+    items_rows,
+    last_group_decisions,
+    last_verdict,
+)
 from flywheel.store.vocabulary import FeedbackCriterion
 from scanhd.errors import ScanHDError
 
@@ -242,7 +248,7 @@ def item_page(request: Request, state: StateDep, item_id: str, caller: PageCalle
 
 @router.get("/items/{item_id}/photo")
 def item_photo(state: StateDep, session: SessionDep, item_id: str, caller: PageCaller) -> Response:
-    rows = item_rows(session, queue.get_item(session, item_id))
+    rows = item_rows(session, get_item(session, item_id))
     subject = rows.subject
     return photo_response(state.photos.open(session, subject.photo_sha256, sample_id=subject.id))
 
@@ -274,7 +280,7 @@ async def submit_verdict(
 
     def decide() -> None:
         with state.sessions() as session:
-            rows = item_rows(session, queue.get_item(session, item_id))
+            rows = item_rows(session, get_item(session, item_id))
         with deciding(state, item_id, caller.name, verdict_from_form(form, rows, state.profile)):
             pass
 
@@ -305,9 +311,7 @@ def render_item(
     status_code: int = 200,
 ) -> Response:
     with state.sessions() as session:
-        view = item_view(
-            item_rows(session, queue.get_item(session, item_id)), state.profile, caller
-        )
+        view = item_view(item_rows(session, get_item(session, item_id)), state.profile, caller)
         return page(request, "item.html", {"view": view, "error": error}, status_code)
 
 

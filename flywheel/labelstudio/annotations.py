@@ -35,6 +35,7 @@ from flywheel.labelstudio.config import (
 from flywheel.labelstudio.items import subject_of
 from flywheel.review import queue
 from flywheel.review.verdicts import CheckSample, FeedbackNote, VerdictInput, decide
+from flywheel.store import review_items
 from flywheel.store.vocabulary import Decision, FeedbackCriterion
 from scanhd.errors import ScanHDError
 from scanhd.profile import Level, ParameterSpec, SensorProfile
@@ -364,7 +365,7 @@ def _email_of(username: object, user_id: object) -> str | None:
 def _verdict(session: Session, entry: Annotated, profile: SensorProfile) -> VerdictInput:
     """The verdict the annotation means for the item as it stands."""
     try:
-        subject = subject_of(session, queue.get_item(session, entry.item_id))
+        subject = subject_of(session, review_items.get_item(session, entry.item_id))
     except ScanHDError as exc:
         raise AnnotationFileError(f"{entry.task}: {exc}") from exc
     if entry.decision == Decision.REJECT:

@@ -22,7 +22,7 @@ from sqlalchemy.orm import Session
 
 from flywheel.labelstudio.config import CHECKS, CHOICES, IMAGE, INSTRUCTION, controls
 from flywheel.labelstudio.items import Subject, subject_of
-from flywheel.review import queue
+from flywheel.store import review_items
 from flywheel.store.models import ReviewItem, new_id
 from flywheel.store.photo_links import PhotoSigner
 from flywheel.store.photos import PhotoStore
@@ -70,7 +70,7 @@ def export_tasks(
     controls(profile)
     export_id = new_id()
     model_version = active_version(session) or NO_ACTIVE_MODEL
-    page = queue.list_queue(session, limit=limit)
+    page = review_items.list_queue(session, limit=limit)
     tasks = [
         task_of(session, item, profile, photos, export_id=export_id, model_version=model_version)
         for item in page.items

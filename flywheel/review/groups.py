@@ -13,14 +13,14 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from datetime import datetime, timedelta
 
-from sqlalchemy import and_, func, or_, select, update
-from sqlalchemy.orm import Session, aliased
+from sqlalchemy.orm import Session
 
 from flywheel.checks.margins import ParameterMargin
 from flywheel.errors import ConflictError, InvalidInputError, NotFoundError
 from flywheel.review.margins import item_margin
-from flywheel.review.queue import DEFAULT_LEASE, available
-from flywheel.store.models import Feedback, RecommendationRecord, ReviewItem, Sample, utc_now
+from flywheel.review.queue import DEFAULT_LEASE
+from flywheel.store import review_items
+from flywheel.store.models import ReviewItem, utc_now
 from flywheel.store.vocabulary import ReviewSource, ReviewStatus
 
 SORTS = ("priority", "margin")
@@ -139,29 +139,14 @@ def _expiries(group: ReviewGroup) -> Iterable[datetime]:
 def undecided_groups(session: Session, key: str | None = None) -> list[ReviewGroup]:
     """Every group with an undecided view (or only ``key``'s), with its object, cells, margins.
 
-    One query: the view's object is its sample's, its cell the live recommendation's or, for
-    feedback, the cell of the recommendation the feedback answered.
+    One query (:func:`~flywheel.store.review_items.undecided_views`): the view's object is its
+    sample's, its cell the one the store reads with it.
     """
-    live = aliased(RecommendationRecord)
-    answered = aliased(RecommendationRecord)
-    query = (
-        select(ReviewItem, Sample, live, func.coalesce(live.cell_id, answered.cell_id))
-        .outerjoin(Sample, Sample.id == ReviewItem.sample_id)
-        .outerjoin(live, live.id == ReviewItem.recommendation_id)
-        .outerjoin(Feedback, Feedback.sample_id == ReviewItem.sample_id)
-        .outerjoin(answered, answered.id == Feedback.recommendation_id)
-        .where(ReviewItem.status != ReviewStatus.DONE)
-        .order_by(ReviewItem.created_at, ReviewItem.id)
-        # The conditional updates bypass the session: read the rows as the database has them.
-        .execution_options(populate_existing=True)
-    )
-    if key is not None:
-        query = query.where(ReviewItem.group_key == key)
     items: dict[str, dict[str, ReviewItem]] = {}
     objects: dict[str, str | None] = {}
     cells: dict[str, set[str]] = {}
     margins: dict[str, dict[str, ParameterMargin | None]] = {}
-    for item, sample, recommendation, cell_id in session.execute(query):
+    for item, sample, recommendation, cell_id in review_items.undecided_views(session, key):
         group = item.group_key
         items.setdefault(group, {})[item.id] = item
         objects[group] = objects.get(group) or (sample.object_id if sample else None)
@@ -177,7 +162,7 @@ def get_group(session: Session, key: str) -> ReviewGroup:
     """The undecided views of ``key``; :class:`NotFoundError` when there are none."""
     found = undecided_groups(session, key)
     if not found:
-        if _ever_queued(session, key):
+        if review_items.ever_queued(session, key):
             raise ConflictError(f"review group {key} is already decided")
         raise NotFoundError("review group", key)
     return found[0]
@@ -192,19 +177,7 @@ def claim_group(
     anyone else holds a view; claiming a group one already holds renews the lease.
     """
     now = utc_now()
-    _lock(session, key)
-    session.execute(
-        update(ReviewItem)
-        .where(
-            ReviewItem.group_key == key,
-            or_(
-                available(now),
-                and_(ReviewItem.status == ReviewStatus.CLAIMED, ReviewItem.claimed_by == reviewer),
-            ),
-        )
-        .values(status=ReviewStatus.CLAIMED, claimed_by=reviewer, lease_expires_at=now + lease)
-        .execution_options(synchronize_session=False)
-    )
+    review_items.claim_group_items(session, key, reviewer, now=now, until=now + lease)
     group = get_group(session, key)
     others = {item.claimed_by for item in group.items if item.claimed_by not in (reviewer, None)}
     if others:
@@ -214,17 +187,7 @@ def claim_group(
 
 def release_group(session: Session, key: str, reviewer: str) -> ReviewGroup:
     """Give the views ``reviewer`` holds back to the queue (a skip)."""
-    released = session.scalars(
-        update(ReviewItem)
-        .where(
-            ReviewItem.group_key == key,
-            ReviewItem.status == ReviewStatus.CLAIMED,
-            ReviewItem.claimed_by == reviewer,
-        )
-        .values(status=ReviewStatus.OPEN, claimed_by=None, lease_expires_at=None)
-        .returning(ReviewItem.id)
-        .execution_options(synchronize_session=False)
-    ).all()
+    released = review_items.release_group_items(session, key, reviewer)
     group = get_group(session, key)
     if not released:
         raise ConflictError(f"review group {key} is not claimed by {reviewer}; claim it first")
@@ -237,62 +200,13 @@ def settle_group(session: Session, key: str, reviewer: str) -> list[ReviewItem]:
     One conditional UPDATE on (holder, status, lease) over the group: of two verdicts sent at
     once the second waits for the first's commit and then closes nothing (:class:`ConflictError`).
     """
-    now = utc_now()
-    _lock(session, key)
-    closed = session.scalars(
-        update(ReviewItem)
-        .where(
-            ReviewItem.group_key == key,
-            ReviewItem.status == ReviewStatus.CLAIMED,
-            ReviewItem.claimed_by == reviewer,
-            ReviewItem.lease_expires_at >= now,
-        )
-        .values(status=ReviewStatus.DONE, closed_at=now, lease_expires_at=None)
-        .returning(ReviewItem.id)
-        .execution_options(synchronize_session=False)
-    ).all()
+    closed = review_items.close_group_items(session, key, reviewer, now=utc_now())
     if not closed:
         get_group(session, key)  # already decided, or never queued
         raise ConflictError(f"review group {key} is not claimed by {reviewer}; claim it first")
-    return _items(session, closed)
-
-
-def _lock(session: Session, key: str) -> None:
-    """Lock the group's rows in id order before updating them, so that two transactions
-    updating one group wait for each other instead of deadlocking (no-op on SQLite, whose
-    writers take the whole database)."""
-    session.execute(
-        select(ReviewItem.id)
-        .where(ReviewItem.group_key == key, ReviewItem.status != ReviewStatus.DONE)
-        .order_by(ReviewItem.id)
-        .with_for_update()
-    ).all()
-
-
-def _items(session: Session, ids: Iterable[str]) -> list[ReviewItem]:
-    query = (
-        select(ReviewItem)
-        .where(ReviewItem.id.in_(list(ids)))
-        .order_by(ReviewItem.created_at, ReviewItem.id)
-        .execution_options(populate_existing=True)
-    )
-    return list(session.scalars(query))
-
-
-def _ever_queued(session: Session, key: str) -> bool:
-    query = select(ReviewItem.id).where(ReviewItem.group_key == key).limit(1)
-    return session.scalar(query) is not None
+    return review_items.items_by_id(session, closed)
 
 
 def _held(item: ReviewItem, now: datetime) -> bool:
     expires = item.lease_expires_at
     return item.status == ReviewStatus.CLAIMED and expires is not None and expires >= now
-
-
-def keys_of(session: Session, item_ids: Iterable[str]) -> dict[str, str]:
-    """The key each named item belongs to (items that do not exist are left out)."""
-    ids = list(item_ids)
-    if not ids:
-        return {}
-    query = select(ReviewItem.id, ReviewItem.group_key).where(ReviewItem.id.in_(ids))
-    return {item_id: key for item_id, key in session.execute(query)}

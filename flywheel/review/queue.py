@@ -8,27 +8,20 @@ to the queue without anyone releasing it.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
-from datetime import datetime, timedelta
+from datetime import timedelta
 from typing import Any
 
-from sqlalchemy import and_, func, or_, select, update
 from sqlalchemy.orm import Session
 
-from flywheel.errors import ConflictError, NotFoundError
-from flywheel.store.models import ReviewItem, Sample, new_id, utc_now
+from flywheel.errors import ConflictError
+from flywheel.store import review_items, samples
+from flywheel.store.models import ReviewItem, new_id, utc_now
 from flywheel.store.vocabulary import ReviewSource, ReviewStatus
 
 DEFAULT_LEASE = timedelta(minutes=15)
 
 PRIORITY = {ReviewSource.FEEDBACK: 30, ReviewSource.CHECK: 20, ReviewSource.LIVE: 10}
 """Base priority by source: a scan that went wrong first, then failing checks, then doubts."""
-
-
-@dataclass(frozen=True)
-class QueuePage:
-    items: list[ReviewItem]
-    count: int
 
 
 def enqueue(
@@ -45,13 +38,8 @@ def enqueue(
     """Queue a sample (or a live recommendation) for review, once per open item."""
     if (sample_id is None) == (recommendation_id is None):
         raise ValueError("an item is about exactly one sample or one recommendation")
-    existing = session.scalar(
-        select(ReviewItem).where(
-            ReviewItem.status != ReviewStatus.DONE,
-            ReviewItem.sample_id == sample_id
-            if sample_id is not None
-            else ReviewItem.recommendation_id == recommendation_id,
-        )
+    existing = review_items.undecided_item_about(
+        session, sample_id=sample_id, recommendation_id=recommendation_id
     )
     if existing is not None:
         existing.reasons = [*existing.reasons, *reasons]
@@ -79,42 +67,12 @@ def enqueue(
 
 def _group_key(session: Session, sample_id: str | None) -> str | None:
     """The key whose views are reviewed together with this sample, if it has one."""
-    sample = session.get(Sample, sample_id) if sample_id is not None else None
+    sample = samples.find_sample(session, sample_id) if sample_id is not None else None
     return sample.key if sample is not None else None
 
 
 def _priority(source: ReviewSource, reasons: list[dict[str, Any]]) -> int:
     return PRIORITY[source] + len(reasons)
-
-
-def available(now: datetime) -> Any:
-    """Items nobody holds: open, or claimed under a lease that has expired."""
-    return or_(
-        ReviewItem.status == ReviewStatus.OPEN,
-        and_(ReviewItem.status == ReviewStatus.CLAIMED, ReviewItem.lease_expires_at < now),
-    )
-
-
-def list_queue(session: Session, *, limit: int = 50, offset: int = 0) -> QueuePage:
-    """Items a reviewer may claim now, by priority, then uncertainty, then age."""
-    now = utc_now()
-    claimable = available(now)
-    count = session.scalar(select(func.count()).select_from(ReviewItem).where(claimable)) or 0
-    items = session.scalars(
-        select(ReviewItem)
-        .where(claimable)
-        .order_by(ReviewItem.priority.desc(), ReviewItem.uncertainty.desc(), ReviewItem.created_at)
-        .limit(limit)
-        .offset(offset)
-    ).all()
-    return QueuePage(list(items), count)
-
-
-def get_item(session: Session, item_id: str) -> ReviewItem:
-    item = session.get(ReviewItem, item_id)
-    if item is None:
-        raise NotFoundError("review item", item_id)
-    return item
 
 
 def claim(
@@ -125,24 +83,13 @@ def claim(
     Claiming an item one already holds renews the lease.
     """
     now = utc_now()
-    result = session.execute(
-        update(ReviewItem)
-        .where(
-            ReviewItem.id == item_id,
-            or_(
-                available(now),
-                and_(ReviewItem.status == ReviewStatus.CLAIMED, ReviewItem.claimed_by == reviewer),
-            ),
-        )
-        .values(status=ReviewStatus.CLAIMED, claimed_by=reviewer, lease_expires_at=now + lease)
-        .execution_options(synchronize_session=False)
-    )
-    return _changed(session, item_id, result, lambda item: f"is claimed by {item.claimed_by}")
+    claimed = review_items.claim_item(session, item_id, reviewer, now=now, until=now + lease)
+    return _changed(session, item_id, claimed, lambda item: f"is claimed by {item.claimed_by}")
 
 
 def holding(session: Session, item_id: str, reviewer: str) -> ReviewItem:
     """The item, if ``reviewer`` holds an unexpired claim on it; else :class:`ConflictError`."""
-    item = get_item(session, item_id)
+    item = review_items.get_item(session, item_id)
     if item.status == ReviewStatus.DONE:
         raise ConflictError(f"review item {item_id} is already decided")
     expired = item.lease_expires_at is not None and item.lease_expires_at < utc_now()
@@ -159,31 +106,19 @@ def settle(session: Session, item_id: str, reviewer: str) -> ReviewItem:
     first's commit and then find nothing to change (:class:`ConflictError`). A verdict takes
     the item first and writes its rows after, in the same transaction.
     """
-    now = utc_now()
-    result = session.execute(
-        update(ReviewItem)
-        .where(
-            ReviewItem.id == item_id,
-            ReviewItem.status == ReviewStatus.CLAIMED,
-            ReviewItem.claimed_by == reviewer,
-            ReviewItem.lease_expires_at >= now,
-        )
-        .values(status=ReviewStatus.DONE, closed_at=now, lease_expires_at=None)
-        .execution_options(synchronize_session=False)
-    )
+    closed = review_items.close_item(session, item_id, reviewer, now=utc_now())
     return _changed(
-        session, item_id, result, lambda item: f"is not claimed by {reviewer}; claim it first"
+        session, item_id, closed, lambda item: f"is not claimed by {reviewer}; claim it first"
     )
 
 
 def _changed(
-    session: Session, item_id: str, result: Any, refusal: Callable[[ReviewItem], str]
+    session: Session, item_id: str, changed: bool, refusal: Callable[[ReviewItem], str]
 ) -> ReviewItem:
     """The item after a conditional update; :class:`ConflictError` if it changed nothing
     (``refusal`` says why, unless the item is already decided)."""
-    item = get_item(session, item_id)
-    session.refresh(item)
-    if result.rowcount != 1:
+    item = review_items.reread_item(session, item_id)
+    if not changed:
         if item.status == ReviewStatus.DONE:
             raise ConflictError(f"review item {item_id} is already decided")
         raise ConflictError(f"review item {item_id} {refusal(item)}")
@@ -196,28 +131,3 @@ def release(session: Session, item_id: str, reviewer: str) -> ReviewItem:
     item.status, item.claimed_by, item.lease_expires_at = ReviewStatus.OPEN, None, None
     session.flush()
     return item
-
-
-def depth(session: Session) -> int:
-    """Items not yet decided (open or claimed)."""
-    return (
-        session.scalar(
-            select(func.count())
-            .select_from(ReviewItem)
-            .where(ReviewItem.status != ReviewStatus.DONE)
-        )
-        or 0
-    )
-
-
-UNDECIDED = (ReviewStatus.OPEN, ReviewStatus.CLAIMED)
-
-
-def depth_by_status(session: Session) -> dict[str, int]:
-    """Items not yet decided, by status: each of :data:`UNDECIDED`, zero when none."""
-    counts = session.execute(
-        select(ReviewItem.status, func.count())
-        .where(ReviewItem.status.in_(UNDECIDED))
-        .group_by(ReviewItem.status)
-    )
-    return {**dict.fromkeys(UNDECIDED, 0), **{status: count for status, count in counts}}

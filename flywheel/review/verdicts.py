@@ -17,7 +17,7 @@ from flywheel.errors import ConflictError, InvalidInputError
 from flywheel.review import groups, queue
 from flywheel.review.refiner import Refiner
 from flywheel.review.routing import route_checked
-from flywheel.store import samples
+from flywheel.store import review_items, samples
 from flywheel.store.models import RecommendationRecord, ReviewItem, Sample, Verdict
 from flywheel.store.vocabulary import Decision, FeedbackCriterion, Provenance, SampleStatus
 from scanhd.profile import SensorProfile
@@ -121,7 +121,7 @@ def _differing_views(
     session: Session, key: str, exceptions: Sequence[ViewVerdict]
 ) -> dict[str, VerdictInput]:
     """The exceptions by item id, each checked to be a view of ``key`` and named once."""
-    keys = groups.keys_of(session, [exception.item_id for exception in exceptions])
+    keys = review_items.keys_of(session, [exception.item_id for exception in exceptions])
     differing: dict[str, VerdictInput] = {}
     for index, exception in enumerate(exceptions):
         field, item_id = f"views[{index}].item_id", exception.item_id

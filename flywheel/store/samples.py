@@ -120,8 +120,13 @@ def revise(
     return revision
 
 
+def find_sample(session: Session, sample_id: str) -> Sample | None:
+    """The sample of that id, if there is one."""
+    return session.get(Sample, sample_id)
+
+
 def get_sample(session: Session, sample_id: str) -> Sample:
-    row = session.get(Sample, sample_id)
+    row = find_sample(session, sample_id)
     if row is None:
         raise NotFoundError("sample", sample_id)
     return row

@@ -10,6 +10,7 @@ from typing import Any
 from sqlalchemy import select
 
 from flywheel.review import queue
+from flywheel.store import review_items
 from flywheel.store.database import transaction
 from flywheel.store.models import Sample, SampleEvent, Verdict
 from tests.app.service.conftest import Service
@@ -35,7 +36,7 @@ def queue_key(
 
 def item_statuses(service: Service, item_ids: list[str]) -> list[str]:
     with service.session() as session:
-        return [queue.get_item(session, item_id).status for item_id in item_ids]
+        return [review_items.get_item(session, item_id).status for item_id in item_ids]
 
 
 def test_a_key_is_listed_claimed_and_decided_once_with_a_per_view_exception(

@@ -8,7 +8,7 @@ from typing import Any
 
 import pytest
 
-from flywheel.review import queue
+from flywheel.store import review_items
 from flywheel.store.models import Feedback, RecommendationRecord, Verdict
 from tests.app.service.conftest import Service
 from tests.app.service.errors import assert_unstorable
@@ -84,7 +84,7 @@ def test_a_verdict_with_text_the_database_cannot_store_leaves_the_item_claimed(
     assert_unstorable(response, field)
     assert service.count(Verdict) == 0
     with service.session() as session:
-        assert queue.get_item(session, item_id).status == "claimed"
+        assert review_items.get_item(session, item_id).status == "claimed"
 
 
 @pytest.mark.parametrize(

@@ -11,7 +11,7 @@ from sqlalchemy import select, update
 
 from app.web.review_session import COOKIE
 from flywheel.review import queue
-from flywheel.store import keys
+from flywheel.store import keys, review_items
 from flywheel.store.database import transaction
 from flywheel.store.models import ReviewSession, utc_now
 from flywheel.store.review_sessions import open_session
@@ -155,7 +155,7 @@ def test_every_page_without_a_valid_cookie_redirects_to_sign_in(
         response = service.client.request(method, path, follow_redirects=False)
         assert (response.status_code, response.headers["location"]) == (303, "/review/sign-in")
     with service.session() as session:
-        assert queue.get_item(session, queued_item["id"]).status == "open"
+        assert review_items.get_item(session, queued_item["id"]).status == "open"
 
 
 def test_refused_actions_show_the_item_with_the_reason_and_its_status(
@@ -187,7 +187,7 @@ def test_refused_actions_show_the_item_with_the_reason_and_its_status(
     assert unchanged.status_code == 422
     assert "a revision needs corrected parameters or instruction" in unchanged.text
     with service.session() as session:
-        assert queue.get_item(session, queued_item["id"]).status == "claimed"
+        assert review_items.get_item(session, queued_item["id"]).status == "claimed"
 
     accepted = service.client.post(
         f"{item}/verdict",

@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 
 from app.web.review_session import COOKIE
-from flywheel.review import queue
+from flywheel.store import review_items
 from flywheel.store.models import Verdict
 from tests.app.service.conftest import Service
 from tests.app.service.errors import assert_unstorable
@@ -83,4 +83,4 @@ def test_a_verdict_form_with_a_nul_is_refused_and_the_item_stays_claimed(
     assert_unstorable(response, field)
     assert service.count(Verdict) == 0
     with service.session() as session:
-        assert queue.get_item(session, item.rsplit("/", 1)[1]).status == "claimed"
+        assert review_items.get_item(session, item.rsplit("/", 1)[1]).status == "claimed"

@@ -18,7 +18,7 @@ from flywheel.intake import intake_recommendation
 from flywheel.review import groups, queue
 from flywheel.review.bulk import accept_selection
 from flywheel.review.verdicts import VerdictInput, ViewVerdict, decide_group
-from flywheel.store import samples
+from flywheel.store import review_items, samples
 from flywheel.store.database import transaction
 from flywheel.store.models import ReviewItem, Sample, SampleEvent, Verdict
 from flywheel.store.photo_directory import DirectoryPhotoStore
@@ -85,7 +85,7 @@ def judge(
 
 def statuses(sessions: sessionmaker[Session], item_ids: list[str]) -> list[str]:
     with sessions() as session:
-        return [queue.get_item(session, item_id).status for item_id in item_ids]
+        return [review_items.get_item(session, item_id).status for item_id in item_ids]
 
 
 def test_the_views_of_a_key_are_one_group_in_the_queue(
@@ -147,7 +147,7 @@ def test_one_verdict_decides_every_view_with_a_per_view_exception(
     with sessions() as session:
         verdicts = session.scalars(select(Verdict).order_by(Verdict.created_at)).all()
         assert sorted(v.item_id for v in verdicts) == sorted(views)
-        items = [queue.get_item(session, item_id) for item_id in views]
+        items = [review_items.get_item(session, item_id) for item_id in views]
         accepted = [session.get(Sample, item.sample_id) for item in items[:2]]
         assert [sample.status for sample in accepted if sample] == ["canonical", "canonical"]
         revised = session.scalar(select(Sample).where(Sample.revises == items[2].sample_id))
@@ -220,7 +220,7 @@ def test_two_group_verdicts_sent_at_once_settle_the_group_once(
             verdicts = session.scalars(select(Verdict).where(Verdict.item_id.in_(views))).all()
             assert len(verdicts) == 3
             for item_id in views:
-                sample = session.get(Sample, queue.get_item(session, item_id).sample_id)
+                sample = session.get(Sample, review_items.get_item(session, item_id).sample_id)
                 assert sample is not None and sample.status == winner
                 changes = [e.changes.get("status") for e in samples.history(session, sample.id)]
                 assert changes[1:] == [["candidate", winner]]
@@ -287,7 +287,7 @@ def test_filters_select_groups_by_any_view_and_sorts_order_them(
             source="check",
             reasons=[CHECK_FAILURE],
             uncertainty=0.0,
-            sample_id=queue.get_item(session, bracket[1]).sample_id,
+            sample_id=review_items.get_item(session, bracket[1]).sample_id,
         )
     assert keys(groups.QueueFilter(criterion="physical")) == ["k0002-bracket", "k0001-board"]
     with sessions() as session, pytest.raises(InvalidInputError, match="sort"):

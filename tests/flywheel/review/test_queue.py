@@ -14,7 +14,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from flywheel.errors import ConflictError, InvalidInputError
 from flywheel.review import queue
 from flywheel.review.verdicts import FeedbackNote, VerdictInput, decide
-from flywheel.store import samples
+from flywheel.store import review_items, samples
 from flywheel.store.database import transaction
 from flywheel.store.models import ReviewItem, Sample, Verdict
 from flywheel.store.photo_directory import DirectoryPhotoStore
@@ -82,7 +82,7 @@ def test_the_queue_orders_by_priority_then_uncertainty(
             session, source="feedback", reasons=[], uncertainty=0.0, sample_id=sample.id
         ).id
     with sessions() as session:
-        page = queue.list_queue(session)
+        page = review_items.list_queue(session)
     assert page.count == 4
     assert [item.id for item in page.items] == [urgent, ids[2], ids[1], ids[0]]
 
@@ -92,7 +92,7 @@ def test_enqueueing_an_item_twice_merges_the_reasons(
 ) -> None:
     [item_id] = queued(sessions, tmp_path, 1)
     with transaction(sessions) as session:
-        item = queue.get_item(session, item_id)
+        item = review_items.get_item(session, item_id)
         again = queue.enqueue(
             session,
             source="feedback",
@@ -249,7 +249,7 @@ def test_accept_and_reject_settle_the_sample_and_close_the_item(
     with sessions() as session:
         assert session.get(Sample, accepted.id).status == "canonical"  # type: ignore[union-attr]
         assert session.get(Sample, rejected.id).status == "rejected"  # type: ignore[union-attr]
-        assert queue.list_queue(session).count == 0
+        assert review_items.list_queue(session).count == 0
         verdict = session.scalar(select(Verdict).where(Verdict.item_id == rejected_item))
         assert verdict is not None
         assert verdict.feedback == [{"criterion": "appearance", "note": note.note}]
@@ -335,7 +335,7 @@ def test_bad_verdicts_are_refused_and_change_nothing(
         decide(session, item_id, "ana", verdict, profile=profile, check_sample=failing_physical)
     with sessions() as session:
         assert session.scalar(select(Verdict)) is None
-        assert queue.get_item(session, item_id).status == "claimed"
+        assert review_items.get_item(session, item_id).status == "claimed"
         assert {row.status for row in session.scalars(select(Sample))} == {"candidate"}
 
 
@@ -343,7 +343,7 @@ def test_the_depth_by_status_counts_open_and_claimed_items_and_zero_for_none(
     sessions: sessionmaker[Session], tmp_path: Path, profile: SensorProfile
 ) -> None:
     with sessions() as session:
-        assert queue.depth_by_status(session) == {"open": 0, "claimed": 0}
+        assert review_items.depth_by_status(session) == {"open": 0, "claimed": 0}
     ids = queued(sessions, tmp_path, 4)
     with transaction(sessions) as session:
         for item_id in ids[:2]:
@@ -358,5 +358,5 @@ def test_the_depth_by_status_counts_open_and_claimed_items_and_zero_for_none(
             check_sample=failing_physical,
         )
     with sessions() as session:
-        assert queue.depth_by_status(session) == {"open": 2, "claimed": 1}
-        assert queue.depth(session) == 3
+        assert review_items.depth_by_status(session) == {"open": 2, "claimed": 1}
+        assert review_items.depth(session) == 3

@@ -15,7 +15,13 @@ from flywheel.review import groups, queue
 from flywheel.review.verdicts import VerdictInput, ViewVerdict
 from flywheel.store.database import transaction
 from flywheel.store.photo_directory import DirectoryPhotoStore
-from flywheel.store.review_items import item_rows, items_rows, last_group_decisions, last_verdict
+from flywheel.store.review_items import (
+    get_item,
+    item_rows,
+    items_rows,
+    last_group_decisions,
+    last_verdict,
+)
 from scanhd.profile import SensorProfile
 from tests.flywheel.review.test_groups import judge, queued_key
 from tests.flywheel.store.conftest import ADVICE, add_recommendation
@@ -55,7 +61,7 @@ def test_items_rows_keep_the_order_and_read_samples_and_recommendations_in_two_q
         ]
     order = [live[0], *sampled[:6], live[1], *sampled[6:], live[2]]
     with sessions() as session:
-        items = [queue.get_item(session, item_id) for item_id in order]
+        items = [get_item(session, item_id) for item_id in order]
         with counted_statements(session) as statements:
             rows = items_rows(session, items)
         assert len(statements) == 2
