@@ -19,19 +19,16 @@ from __future__ import annotations
 
 import time
 from collections import Counter, defaultdict
-from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterable, Sequence
 from datetime import datetime, timedelta
-from typing import Any
 
-from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from flywheel.errors import ConflictError
 from flywheel.intake import intake_recommendation
-from flywheel.store import leases
-from flywheel.store.models import RecommendationRecord, ReviewItem
-from flywheel.store.vocabulary import ReviewSource, Triage
+from flywheel.store import leases, records
+from flywheel.store.records import Flagged
+from flywheel.store.vocabulary import Triage
 
 WINDOW = timedelta(minutes=5)
 """How long flagged answers gather before the least certain of them are queued: short enough
@@ -39,22 +36,6 @@ that an item is at most five minutes late, long enough to rank a burst against i
 WINDOWS_PER_HOUR = 12
 LEASE = "live-review-triage"
 LEASE_TTL = timedelta(minutes=2)
-CHUNK = 500
-"""Ids per ``IN`` list (SQLite's bound-parameter limit)."""
-
-
-@dataclass(frozen=True)
-class Flagged:
-    id: str
-    cell_id: str | None
-    photo_sha256: str
-    instruction: str
-    uncertainty: float
-    created_at: datetime
-
-    @property
-    def pair(self) -> tuple[str, str]:
-        return self.photo_sha256, self.instruction
 
 
 def window_start(at: datetime) -> datetime:
@@ -80,7 +61,9 @@ def triage(
             if start is None:
                 break
             after = start + WINDOW
-            for cell, answers in _by_cell(_pending(sessions, start, after)).items():
+            with sessions() as session:
+                answers_of_window = records.pending(session, start, after)
+            for cell, answers in _by_cell(answers_of_window).items():
                 decided.update(_decide(sessions, cell, start, answers, per_hour))
     finally:
         leases.release(sessions, LEASE, holder)
@@ -90,35 +73,9 @@ def triage(
 def _oldest_pending_window(
     sessions: sessionmaker[Session], after: datetime | None, before: datetime
 ) -> datetime | None:
-    query = select(func.min(RecommendationRecord.created_at)).where(
-        RecommendationRecord.review_triage == Triage.PENDING,
-        RecommendationRecord.created_at < before,
-    )
-    if after is not None:
-        query = query.where(RecommendationRecord.created_at >= after)
     with sessions() as session:
-        oldest = session.scalar(query)
+        oldest = records.oldest_pending(session, after=after, before=before)
     return None if oldest is None else window_start(oldest)
-
-
-def _pending(sessions: sessionmaker[Session], start: datetime, end: datetime) -> list[Flagged]:
-    record = RecommendationRecord
-    with sessions() as session:
-        rows = session.execute(
-            select(
-                record.id,
-                record.cell_id,
-                record.photo_sha256,
-                record.instruction,
-                record.review_uncertainty,
-                record.created_at,
-            ).where(
-                record.review_triage == Triage.PENDING,
-                record.created_at >= start,
-                record.created_at < end,
-            )
-        ).all()
-    return [Flagged(*row) for row in rows]
 
 
 def _by_cell(answers: Iterable[Flagged]) -> dict[str | None, list[Flagged]]:
@@ -139,19 +96,12 @@ def _decide(
     hour = start.replace(minute=0)
     try:
         with sessions() as session, session.begin():
-            spent = session.scalar(
-                select(func.count())
-                .select_from(RecommendationRecord)
-                .where(
-                    _of_cell(cell),
-                    RecommendationRecord.review_triage == Triage.QUEUED,
-                    RecommendationRecord.created_at >= hour,
-                    RecommendationRecord.created_at < start,
-                )
-            )
+            spent = records.queued_of_cell(session, cell, hour, start)
             windows_left = WINDOWS_PER_HOUR - start.minute // 5
-            allowance = -(-max(per_hour - (spent or 0), 0) // windows_left)
-            seen = _pairs_with_live_items(session, {answer.photo_sha256 for answer in answers})
+            allowance = -(-max(per_hour - spent, 0) // windows_left)
+            seen = records.pairs_with_live_items(
+                session, {answer.photo_sha256 for answer in answers}
+            )
             decisions: dict[str, Triage] = {}
             for answer in sorted(answers, key=lambda a: (-a.uncertainty, a.created_at, a.id)):
                 if answer.pair in seen:
@@ -163,56 +113,11 @@ def _decide(
                     allowance -= 1
                 else:
                     decisions[answer.id] = Triage.BUDGET
-            _record(session, decisions)
+            if records.mark_triaged(session, decisions) != len(decisions):
+                raise ConflictError("the window's answers were decided by another run")
             for answer_id, decision in decisions.items():
                 if decision == Triage.QUEUED:
-                    intake_recommendation(session, session.get_one(RecommendationRecord, answer_id))
+                    intake_recommendation(session, records.get_recommendation(session, answer_id))
     except ConflictError:
         return Counter()  # another run decided them first
     return Counter(decisions.values())
-
-
-def _of_cell(cell: str | None) -> Any:
-    column = RecommendationRecord.cell_id
-    return column.is_(None) if cell is None else column == cell
-
-
-def _pairs_with_live_items(session: Session, photos: set[str]) -> set[tuple[str, str]]:
-    pairs: set[tuple[str, str]] = set()
-    for chunk in _chunks(sorted(photos)):
-        rows = session.execute(
-            select(RecommendationRecord.photo_sha256, RecommendationRecord.instruction)
-            .join(ReviewItem, ReviewItem.recommendation_id == RecommendationRecord.id)
-            .where(
-                ReviewItem.source == ReviewSource.LIVE, RecommendationRecord.photo_sha256.in_(chunk)
-            )
-        ).all()
-        pairs.update((photo, instruction) for photo, instruction in rows)
-    return pairs
-
-
-def _record(session: Session, decisions: dict[str, Triage]) -> None:
-    """Mark each answer with its decision, if it is still pending (else ConflictError)."""
-    by_decision: dict[Triage, list[str]] = defaultdict(list)
-    for answer_id, decision in decisions.items():
-        by_decision[decision].append(answer_id)
-    changed = 0
-    for decision, ids in by_decision.items():
-        for chunk in _chunks(ids):
-            result = session.execute(
-                update(RecommendationRecord)
-                .where(
-                    RecommendationRecord.id.in_(chunk),
-                    RecommendationRecord.review_triage == Triage.PENDING,
-                )
-                .values(review_triage=decision)
-                .execution_options(synchronize_session=False)
-            )
-            changed += result.rowcount  # type: ignore[attr-defined]
-    if changed != len(decisions):
-        raise ConflictError("the window's answers were decided by another run")
-
-
-def _chunks(values: Sequence[str]) -> Iterator[Sequence[str]]:
-    for offset in range(0, len(values), CHUNK):
-        yield values[offset : offset + CHUNK]

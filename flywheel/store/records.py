@@ -1,22 +1,25 @@
 """Recommendations and feedback: what the service answered and what the cell did with it.
 
 Feedback turns into a ``candidate`` triplet of the flywheel (instruction, stored photo, the
-parameters actually used), with its audit row, in the same transaction.
+parameters actually used), with its audit row, in the same transaction. Flagged answers wait
+``pending`` for the live review's triage (:mod:`flywheel.review.live`), read and marked here.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections import defaultdict
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from datetime import datetime
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session, selectinload
 
 from flywheel.errors import NotFoundError
 from flywheel.store import samples
-from flywheel.store.models import Feedback, RecommendationRecord
-from flywheel.store.vocabulary import Outcome, Provenance
+from flywheel.store.models import Feedback, RecommendationRecord, ReviewItem
+from flywheel.store.vocabulary import Outcome, Provenance, ReviewSource, Triage
 from scanhd.profile import SensorProfile
 
 
@@ -111,3 +114,118 @@ def record_feedback(
     session.add(row)
     session.flush()
     return row, True
+
+
+CHUNK = 500
+"""Ids per ``IN`` list (SQLite's bound-parameter limit)."""
+
+
+@dataclass(frozen=True)
+class Flagged:
+    """A flagged answer waiting for the live review's triage."""
+
+    id: str
+    cell_id: str | None
+    photo_sha256: str
+    instruction: str
+    uncertainty: float
+    created_at: datetime
+
+    @property
+    def pair(self) -> tuple[str, str]:
+        return self.photo_sha256, self.instruction
+
+
+def oldest_pending(
+    session: Session, *, after: datetime | None, before: datetime
+) -> datetime | None:
+    """When the oldest answer still pending triage given before ``before`` (and at or after
+    ``after``, when given) was given; ``None`` when there is none."""
+    query = select(func.min(RecommendationRecord.created_at)).where(
+        RecommendationRecord.review_triage == Triage.PENDING,
+        RecommendationRecord.created_at < before,
+    )
+    if after is not None:
+        query = query.where(RecommendationRecord.created_at >= after)
+    return session.scalar(query)
+
+
+def pending(session: Session, start: datetime, end: datetime) -> list[Flagged]:
+    """The answers given from ``start`` until before ``end`` that are still pending triage."""
+    record = RecommendationRecord
+    rows = session.execute(
+        select(
+            record.id,
+            record.cell_id,
+            record.photo_sha256,
+            record.instruction,
+            record.review_uncertainty,
+            record.created_at,
+        ).where(
+            record.review_triage == Triage.PENDING,
+            record.created_at >= start,
+            record.created_at < end,
+        )
+    ).all()
+    return [Flagged(*row) for row in rows]
+
+
+def queued_of_cell(session: Session, cell: str | None, start: datetime, end: datetime) -> int:
+    """How many answers of ``cell`` (``None``: of no cell) given from ``start`` until before
+    ``end`` the triage queued."""
+    column = RecommendationRecord.cell_id
+    return (
+        session.scalar(
+            select(func.count())
+            .select_from(RecommendationRecord)
+            .where(
+                column.is_(None) if cell is None else column == cell,
+                RecommendationRecord.review_triage == Triage.QUEUED,
+                RecommendationRecord.created_at >= start,
+                RecommendationRecord.created_at < end,
+            )
+        )
+        or 0
+    )
+
+
+def pairs_with_live_items(session: Session, photos: set[str]) -> set[tuple[str, str]]:
+    """The (photo, instruction) of every answer about one of ``photos`` with a live review item."""
+    pairs: set[tuple[str, str]] = set()
+    for chunk in _chunks(sorted(photos)):
+        rows = session.execute(
+            select(RecommendationRecord.photo_sha256, RecommendationRecord.instruction)
+            .join(ReviewItem, ReviewItem.recommendation_id == RecommendationRecord.id)
+            .where(
+                ReviewItem.source == ReviewSource.LIVE, RecommendationRecord.photo_sha256.in_(chunk)
+            )
+        ).all()
+        pairs.update((photo, instruction) for photo, instruction in rows)
+    return pairs
+
+
+def mark_triaged(session: Session, decisions: Mapping[str, Triage]) -> int:
+    """Mark each answer with its decision if it is still pending triage (an UPDATE conditional
+    on that per decision and chunk of ids); how many were marked."""
+    by_decision: dict[Triage, list[str]] = defaultdict(list)
+    for answer_id, decision in decisions.items():
+        by_decision[decision].append(answer_id)
+    changed = 0
+    for decision, ids in by_decision.items():
+        for chunk in _chunks(ids):
+            result = session.execute(
+                update(RecommendationRecord)
+                .where(
+                    RecommendationRecord.id.in_(chunk),
+                    RecommendationRecord.review_triage == Triage.PENDING,
+                )
+                .values(review_triage=decision)
+                .execution_options(synchronize_session=False)
+            )
+            changed += result.rowcount  # type: ignore[attr-defined]
+    return changed
+
+
+def _chunks(values: Sequence[str]) -> Iterator[Sequence[str]]:
+    for offset in range(0, len(values), CHUNK):
+        yield values[offset : offset + CHUNK]
