@@ -8,7 +8,7 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from flywheel.review.verdicts import recommended_levels
-from flywheel.store import samples
+from flywheel.store import records, samples
 from flywheel.store.models import RecommendationRecord, ReviewItem, Sample
 
 
@@ -29,8 +29,8 @@ def subject_of(session: Session, item: ReviewItem) -> Subject:
         return Subject(
             sample.instruction, sample.photo_sha256, dict(sample.parameters), sample, None
         )
-    record = session.get(RecommendationRecord, item.recommendation_id)
-    assert record is not None
+    assert item.recommendation_id is not None  # an item is about a sample or a recommendation
+    record = records.get_recommendation(session, item.recommendation_id)
     return Subject(
         record.instruction, record.photo_sha256, recommended_levels(record), None, record
     )

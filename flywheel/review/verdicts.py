@@ -17,7 +17,7 @@ from flywheel.errors import ConflictError, InvalidInputError
 from flywheel.review import groups, queue
 from flywheel.review.refiner import Refiner
 from flywheel.review.routing import route_checked
-from flywheel.store import review_items, samples
+from flywheel.store import records, review_items, samples
 from flywheel.store.models import RecommendationRecord, ReviewItem, Sample, Verdict
 from flywheel.store.vocabulary import Decision, FeedbackCriterion, Provenance, SampleStatus
 from scanhd.profile import SensorProfile
@@ -217,8 +217,8 @@ def _subject(session: Session, item: ReviewItem, verdict: VerdictInput, reviewer
     """The item's sample; a live recommendation gets one now, labelled as recommended."""
     if item.sample_id is not None:
         return samples.get_sample(session, item.sample_id)
-    record = session.get(RecommendationRecord, item.recommendation_id)
-    assert record is not None
+    assert item.recommendation_id is not None  # an item is about a sample or a recommendation
+    record = records.get_recommendation(session, item.recommendation_id)
     return samples.add_sample(
         session,
         samples.SampleInput(
