@@ -6,7 +6,8 @@
 ``SCANHD_RUN_WORKER=false`` and a data dir of its own, and measures from outside, on loopback:
 
 1. the delay from a revise verdict given on B to both replicas serving the model that learned it
-   (``GET /readyz`` model version), against 2 s;
+   (``GET /readyz`` model version), its median and max over ``--verdicts`` verdicts from the
+   worker's start on, against 2 s;
 2. ``/v1/recommend`` p50/p99 on A at concurrency 8 with the worker idle, then while a full
    retrain runs in the worker (only while its job is ``running``), and the ratio of the p99s
    against "at most 2x".
@@ -20,6 +21,7 @@ import http.client
 import itertools
 import json
 import os
+import statistics
 import subprocess
 import tempfile
 import time
@@ -61,6 +63,11 @@ TOLERANCE_POINTS = "100"
 LEARNED_WITHIN_S = 300.0
 """Give up waiting for the verdict's model after this (a miss, printed as such)."""
 POLL_EVERY_S = 0.05
+VERDICTS = 10
+"""Verdicts of the delay's median and max."""
+VERDICT_PAUSE_S = 2.0
+"""Between one verdict served and the next given: a reviewer's pace, which leaves the
+consistency reference's refit that each verdict makes due running beside the next."""
 WARM_UP_S = 10.0
 """Load before the first phase: every web worker has loaded all it loads lazily."""
 
@@ -139,10 +146,21 @@ def saturated_review_item(a: Server, photo: bytes, instruction: str) -> dict[str
     return {**item, "reviewer": reviewer}
 
 
-def bench_verdict_served(a: Server, b: ServerProcess, world: Path) -> None:
-    """A revise verdict on B, until A and B both serve a model other than the one before."""
+@dataclass(frozen=True)
+class VerdictServed:
+    delay_s: float
+    """From sending the verdict to B until A and B both serve the model that learned it."""
+    answered_s: float
+    """Until B answered the verdict."""
+    job: dict[str, Any] | None
+    """The retrain job that made the served model, if found."""
+
+
+def verdict_served(a: Server, b: ServerProcess, world: Path, number: int) -> VerdictServed:
+    """A revise verdict on B (of a photo made new by ``number``), until A and B both serve a
+    model other than the one before."""
     [(path, instruction)] = cell_pairs(world, 1)
-    item = saturated_review_item(a, numbered(Path(path).read_bytes(), -1), instruction)
+    item = saturated_review_item(a, numbered(Path(path).read_bytes(), -1 - number), instruction)
     reviewer = item["reviewer"]
     parameters = dict(item["sample"]["parameters"])
     parameters["exposure_time"] = another_level(
@@ -165,26 +183,51 @@ def bench_verdict_served(a: Server, b: ServerProcess, world: Path) -> None:
 
     waited = _wait(served_by_both, LEARNED_WITHIN_S, "verdict -> served by both")
     delay = answered_s + (waited if waited is not None else LEARNED_WITHIN_S)
-    section("topology: verdict to served, 2 replicas on one PostgreSQL + 1 scanhd worker")
+    served = model_version(a.port)
+    _, jobs = request(a.port, "GET", "/v1/models/retrain?limit=20", a.admin_key)
+    found = [job for job in jobs.get("data", []) if job["candidate_version"] == served]
+    return VerdictServed(delay, answered_s, found[0] if found else None)
+
+
+def bench_verdict_served(a: Server, b: ServerProcess, world: Path, verdicts: int) -> None:
+    """``verdicts`` revise verdicts on B, one after the other at a reviewer's pace, from the
+    worker's start on (its first retrain included)."""
+    results = []
+    for number in tqdm(range(verdicts), desc="verdicts", leave=False):
+        results.append(verdict_served(a, b, world, number))
+        time.sleep(VERDICT_PAUSE_S)
+    delays = [result.delay_s for result in results]
+    runs = [_ran_s(result.job) for result in results if result.job and result.job["finished_at"]]
+    section(
+        "topology: verdict to served, 2 replicas on one PostgreSQL + 1 scanhd worker, "
+        f"{verdicts} verdicts"
+    )
     row(
-        "revise verdict sent to B -> A and B serve its model",
-        delay,
+        "revise verdict sent to B -> A and B serve its model: median",
+        statistics.median(delays),
         "s",
         at_most(2),
         "the incremental retrain itself: the worker and each web worker's model follower are "
         f"woken by NOTIFY (their polls, {POLL_S:g} s and SCANHD_MODEL_POLL_SECONDS, the fallback)",
     )
-    row("  of which B answered the verdict", answered_s, "s")
-    served = model_version(a.port)
-    _, jobs = request(a.port, "GET", "/v1/models/retrain?limit=20", a.admin_key)
-    for job in jobs.get("data", []):
-        if job["candidate_version"] == served and job["finished_at"]:
-            ran = datetime.fromisoformat(job["finished_at"]) - datetime.fromisoformat(
-                job["started_at"]
-            )
-            learned = job["report"].get("changes", {}).get("learned")
-            note = f"{job['kind']} retrain started by {job['started_by']}, {learned} learned"
-            row("  of which the worker's retrain job ran", ran.total_seconds(), "s", note=note)
+    row("  max", max(delays), "s", at_most(2), f"the first: {delays[0]:.3f} s")
+    row(
+        "  of which B answered the verdict: median",
+        statistics.median(result.answered_s for result in results),
+        "s",
+    )
+    if runs:
+        row(
+            "  of which the worker's retrain job ran: median",
+            statistics.median(runs),
+            "s",
+            note=f"max {max(runs):.3f} s, the first {runs[0]:.3f} s",
+        )
+
+
+def _ran_s(job: dict[str, Any]) -> float:
+    ran = datetime.fromisoformat(job["finished_at"]) - datetime.fromisoformat(job["started_at"])
+    return ran.total_seconds()
 
 
 def training_photos(world: Path, count: int, directory: Path) -> list[Path]:
@@ -350,6 +393,9 @@ def main() -> None:
         "--phase-seconds", type=float, default=30.0, help="length of each recommend phase"
     )
     parser.add_argument(
+        "--verdicts", type=int, default=VERDICTS, help="verdicts of the delay's median and max"
+    )
+    parser.add_argument(
         "--train-photos",
         type=int,
         default=600,
@@ -363,7 +409,7 @@ def main() -> None:
         photos = training_photos(world, arguments.train_photos, directory / "train")
         with topology(arguments.data_dir, directory) as running:
             print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-            bench_verdict_served(running.a, running.b, world)
+            bench_verdict_served(running.a, running.b, world, arguments.verdicts)
             bench_recommend_during_retrain(
                 running.a, running.worker, running.url, world, photos, arguments.phase_seconds
             )

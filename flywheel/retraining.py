@@ -138,6 +138,23 @@ class Retrainer:
         running."""
         return self.execute(self.begin(kind, actor))
 
+    def warm_up(self) -> str | None:
+        """Do ahead what the first retrain of a process would do first: read and embed the
+        held-out samples and score the active model on them (its gate's parent answers), so the
+        first verdict after a start waits only for what a later one does; -> the version
+        prepared, None without an active model."""
+        with self._sessions() as session:
+            version = versions.active_version(session)
+            if version is None:
+                return None
+            data = versions.get_version(session, version, with_artifact=True).artifact
+        parent = artifact.load(
+            data, encoder_fingerprint=self._encoder.fingerprint(), profile=self._profile
+        )
+        holdout = self._holdout_batch()
+        self._scored = (version, holdout.ids, self._right(parent.recommender, holdout))
+        return version
+
     def begin(self, kind: RetrainKind, actor: str) -> Started:
         """Take the retrain lease and record a running job (quick; :meth:`execute` does the work).
 

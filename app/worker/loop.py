@@ -12,11 +12,14 @@ queued retrain or a sample becoming canonical or rejected wakes the retrain loop
 It runs with one BLAS thread, and what nobody waits for (full retrains, the reference's fits,
 the triage) at a lower CPU priority, so those take the cores the web workers leave idle; an
 incremental retrain, which a reviewer's verdict waits for, runs at the web workers' own.
-SIGTERM puts a running retrain back in the queue and ends the process; a worker killed outright
-leaves its job ``running`` until the lease expires (``SCANHD_RETRAIN_TAKEOVER_SECONDS`` after
-its last heartbeat), then the next worker marks it ``abandoned`` and runs a retry. While the
-database is unreachable each loop backs off (doubling its wait up to ``BACKOFF_MAX_S``) and
-reports to the :class:`OutageLog`.
+Before its loops start it loads the encoder and warms the incremental gate up for the active
+model (``worker running`` in its log says it is warm), so the first verdict after a start costs
+what a later one does; SIGTERM meanwhile ends it at once. Later, SIGTERM puts a running retrain
+back in the queue and ends the process; a worker killed outright leaves its job ``running``
+until the lease expires (``SCANHD_RETRAIN_TAKEOVER_SECONDS`` after its last heartbeat), then
+the next worker marks it ``abandoned`` and runs a retry. While the database is unreachable each
+loop backs off (doubling its wait up to ``BACKOFF_MAX_S``) and reports to the
+:class:`OutageLog`.
 """
 
 from __future__ import annotations
@@ -107,9 +110,12 @@ class FlywheelWorker:
         self._threads: list[threading.Thread] = []
 
     def start(self) -> None:
+        """Warm up, then start the loops: ``worker running`` in the log says it is warm."""
+        warmed_from = time.monotonic()
+        prepared = self.warm_up()
         loops = [
             Loop("retrain", self.retrain_step, POLL_S, RETRAIN_CHANNEL, background=False),
-            Loop("consistency reference", self.checker.update_reference, POLL_S),
+            Loop("consistency reference", self.reference_step, POLL_S),
             Loop("live review triage", self.triage.run, self._settings.review_live_poll_seconds),
         ]
         for loop in loops:
@@ -121,7 +127,26 @@ class FlywheelWorker:
             )
             thread.start()
             self._threads.append(thread)
-        logger.info("worker running", extra={"fields": {"worker": self._name}})
+        logger.info(
+            "worker running",
+            extra={
+                "fields": {
+                    "worker": self._name,
+                    "prepared_model": prepared,
+                    "warm_up_s": round(time.monotonic() - warmed_from, 2),
+                }
+            },
+        )
+
+    def warm_up(self) -> str | None:
+        """Prepare the incremental gate for the active model (:meth:`Retrainer.warm_up`); the
+        version prepared. A failure is logged, not raised: the first retrain then starts cold
+        (and reports the same failure if it is real), the other loops run meanwhile."""
+        try:
+            return self.retrainer.warm_up()
+        except Exception:
+            logger.exception("warm-up failed; the first retrain starts cold")
+            return None
 
     def stop(self) -> None:
         """End the loops; a retrain in progress goes back to the queue for the next worker."""
@@ -170,6 +195,14 @@ class FlywheelWorker:
                 )
             except ConflictError:
                 logger.info("a full retrain is due; another retrain is queued or running")
+
+    def reference_step(self) -> bool:
+        """Refit the consistency reference when the canonical samples changed; whether a fit
+        ran. Not while a retrain of this worker runs or is due: a verdict makes both due, and
+        the retrain it waits for (about a second) goes before the refit (minutes)."""
+        if self._current is not None or self._due():
+            return False
+        return self.checker.update_reference()
 
     def _execute(self, started: Started) -> RetrainJob:
         """Run a claimed retrain; a full one in a thread of its own at :data:`NICENESS` (a
@@ -232,18 +265,38 @@ class FlywheelWorker:
             return settled_since_last_start(session)
 
 
+class StopRequested(BaseException):
+    """SIGTERM or SIGINT while the worker starts; a BaseException, so that no handler of
+    ordinary errors on the way (the warm-up's) keeps the worker starting."""
+
+
 def run_worker(settings: Settings, *, stop_with_parent: bool = False) -> None:
     """``scanhd worker``: run until SIGTERM or SIGINT (or, as ``scanhd serve``'s child, until
     that parent is gone, even killed outright)."""
     configure_logging(settings.log_level)
     parent = os.getppid()
     stopping = threading.Event()
+    starting = True
+
+    def on_signal(*_: object) -> None:
+        stopping.set()
+        if starting:
+            # Loading the encoder and warming up hold nothing another worker needs: stop now,
+            # not once they are done (the signal is handled between this thread's bytecodes).
+            raise StopRequested
+
     for number in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(number, lambda *_: stopping.set())
+        signal.signal(number, on_signal)
+    logger.info("worker starting")
     with threadpool_limits(limits=1, user_api="blas"):
-        base = build_process_state(settings)
-        worker = FlywheelWorker(base)
-        worker.start()
+        try:
+            base = build_process_state(settings)
+            worker = FlywheelWorker(base)
+            worker.start()
+            starting = False
+        except StopRequested:
+            logger.info("worker stopped while starting")
+            return
         while not stopping.wait(1.0):
             if stop_with_parent and os.getppid() != parent:
                 logger.warning("scanhd serve is gone; the worker stops")

@@ -168,12 +168,11 @@ def running(
         yield Service(client, service_keys, data_dir)
 
 
-@contextmanager
-def worker_beside(service: Service) -> Iterator[FlywheelWorker]:
-    """``scanhd worker``'s loops in this process, on the service's database, encoder and outage
-    log, for the block (``tests.app.service.worker_process`` starts a real one)."""
+def worker_of(service: Service) -> FlywheelWorker:
+    """A ``scanhd worker`` in this process on the service's database, encoder and outage log,
+    its loops not started (``tests.app.service.worker_process`` starts a real one)."""
     state = service.state
-    worker = FlywheelWorker(
+    return FlywheelWorker(
         ProcessState(
             state.settings,
             state.engine,
@@ -184,6 +183,12 @@ def worker_beside(service: Service) -> Iterator[FlywheelWorker]:
             state.outage,
         )
     )
+
+
+@contextmanager
+def worker_beside(service: Service) -> Iterator[FlywheelWorker]:
+    """:func:`worker_of`'s loops running for the block."""
+    worker = worker_of(service)
     worker.start()
     try:
         yield worker
