@@ -20,7 +20,6 @@ import threading
 from collections.abc import Sequence
 from typing import Any
 
-from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
 from flywheel.checks import CheckerConfig, ConsistencyChecker, Criterion, Embeddings, Triplet
@@ -33,7 +32,7 @@ from flywheel.store.database import transaction
 from flywheel.store.embeddings import image_embeddings, text_embeddings
 from flywheel.store.models import Sample
 from flywheel.store.photos import PhotoStore
-from flywheel.store.vocabulary import SampleStatus, Split
+from flywheel.store.samples import canonical_training
 from scanhd.allocator import release_free_memory
 from scanhd.arrays import FloatArray
 from scanhd.encoders.base import Encoder
@@ -108,13 +107,7 @@ class StoreChecker:
                 fresh = False
             else:
                 fresh = True
-                rows = list(
-                    session.scalars(
-                        select(Sample)
-                        .where(Sample.status == SampleStatus.CANONICAL, Sample.split == Split.TRAIN)
-                        .order_by(Sample.id)
-                    )
-                )
+                rows = canonical_training(session)
                 images = image_embeddings(session, rows, self._encoder, self._photos)
         if not fresh:
             self.sync()

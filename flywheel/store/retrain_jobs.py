@@ -1,4 +1,5 @@
-"""Retrain jobs read back: the newest, one by id, and what changed since the last one started."""
+"""Retrain jobs: the newest, one by id, what changed since the last one started, and the pending
+job's rows as the retrain queue reads and locks them."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from sqlalchemy.orm import Session
 
 from flywheel.errors import NotFoundError
 from flywheel.store.models import RetrainJob, SampleEvent
-from flywheel.store.vocabulary import SampleStatus
+from flywheel.store.vocabulary import PENDING_RETRAIN_STATUSES, RetrainStatus, SampleStatus
 
 SETTLED = (SampleStatus.CANONICAL, SampleStatus.REJECTED)
 """The statuses whose samples a retrain learns or unlearns."""
@@ -47,3 +48,41 @@ def settled_since_last_start(session: Session) -> int:
     if since is not None:
         query = query.where(SampleEvent.at > since)
     return sum(1 for change in session.scalars(query) if change["status"][1] in SETTLED)
+
+
+def pending_status(session: Session) -> RetrainStatus | None:
+    """The status of the queued or running job, if there is one."""
+    return session.scalar(
+        select(RetrainJob.status).where(RetrainJob.status.in_(PENDING_RETRAIN_STATUSES))
+    )
+
+
+def has_queued(session: Session) -> bool:
+    """Whether a job waits in the queue."""
+    found = session.scalar(select(RetrainJob.id).where(RetrainJob.status == RetrainStatus.QUEUED))
+    return found is not None
+
+
+def lock_job(session: Session, job_id: str) -> RetrainJob | None:
+    """The job, its row locked until the transaction ends (``None`` when there is none)."""
+    return session.get(RetrainJob, job_id, with_for_update=True)
+
+
+def lock_running(session: Session) -> list[RetrainJob]:
+    """Every ``running`` job, their rows locked until the transaction ends."""
+    return list(
+        session.scalars(
+            select(RetrainJob).where(RetrainJob.status == RetrainStatus.RUNNING).with_for_update()
+        )
+    )
+
+
+def lock_oldest_queued(session: Session) -> RetrainJob | None:
+    """The job queued first, its row locked until the transaction ends, if one is queued."""
+    return session.scalars(
+        select(RetrainJob)
+        .where(RetrainJob.status == RetrainStatus.QUEUED)
+        .order_by(RetrainJob.started_at)
+        .limit(1)
+        .with_for_update()
+    ).first()

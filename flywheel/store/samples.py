@@ -6,6 +6,7 @@ deleted. A revision is a new sample whose ``revises`` names the one it replaces.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass
 from typing import Any
 
@@ -167,6 +168,48 @@ def list_samples(
         .offset(offset)
     ).all()
     return SamplePage(list(rows), count)
+
+
+def canonical_training(session: Session, *, exclude: Collection[str] = ()) -> list[Sample]:
+    """The canonical training samples but those in ``exclude``, by id (what a retrain learns and
+    the checks' reference is fitted on). With ``exclude`` only the ids are read first: a retrain
+    usually adds a handful to thousands learned."""
+    conditions: tuple[Any, ...] = (
+        Sample.status == SampleStatus.CANONICAL,
+        Sample.split == Split.TRAIN,
+    )
+    if exclude:
+        ids = session.scalars(select(Sample.id).where(*conditions)).all()
+        conditions = (Sample.id.in_([i for i in ids if i not in exclude]),)
+    return list(session.scalars(select(Sample).where(*conditions).order_by(Sample.id)))
+
+
+def holdout_ids(session: Session) -> list[str]:
+    """The ids of the held-out samples, in order."""
+    return list(
+        session.scalars(select(Sample.id).where(Sample.split == Split.HOLDOUT).order_by(Sample.id))
+    )
+
+
+def holdout_samples(session: Session) -> list[Sample]:
+    """The held-out samples, by id."""
+    return list(
+        session.scalars(select(Sample).where(Sample.split == Split.HOLDOUT).order_by(Sample.id))
+    )
+
+
+def samples_by_id(session: Session, ids: Collection[str]) -> list[Sample]:
+    """The samples of ``ids`` that exist, by id."""
+    return list(session.scalars(select(Sample).where(Sample.id.in_(ids)).order_by(Sample.id)))
+
+
+def rejected_ids(session: Session) -> list[str]:
+    """The ids of every rejected sample, in order."""
+    return list(
+        session.scalars(
+            select(Sample.id).where(Sample.status == SampleStatus.REJECTED).order_by(Sample.id)
+        )
+    )
 
 
 def canonical_with_media_types(session: Session) -> list[tuple[Sample, str]]:
