@@ -17,31 +17,23 @@ from __future__ import annotations
 
 import logging
 import uuid
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from datetime import timedelta
 from typing import Any
 
 import numpy as np
-from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from flywheel.errors import ConflictError, ModelUnavailableError
-from flywheel.store import leases, versions
+from flywheel.store import contributions, leases, retrain_jobs, samples, versions
 from flywheel.store.database import transaction
 from flywheel.store.embeddings import image_embeddings, relit_image_embeddings, text_embeddings
 from flywheel.store.models import Contribution, RetrainJob, Sample, new_id, utc_now
 from flywheel.store.notifications import RETRAIN_CHANNEL, notify
 from flywheel.store.photos import PhotoStore
-from flywheel.store.vocabulary import (
-    PENDING_RETRAIN_STATUSES,
-    ContributionAction,
-    RetrainKind,
-    RetrainStatus,
-    SampleStatus,
-    Split,
-)
+from flywheel.store.vocabulary import ContributionAction, RetrainKind, RetrainStatus
 from scanhd import artifact
 from scanhd.arrays import BoolArray, Float64Array, FloatArray
 from scanhd.encoders.base import Encoder
@@ -168,9 +160,7 @@ class Retrainer:
             with transaction(self._sessions) as session:
                 _abandon_running(session, holder)
                 session.flush()  # the abandoned job leaves the one-pending index first
-                if session.scalar(
-                    select(RetrainJob.id).where(RetrainJob.status == RetrainStatus.QUEUED)
-                ):
+                if retrain_jobs.has_queued(session):
                     raise ConflictError("a retrain is already queued")
                 job = RetrainJob(
                     id=new_id(),
@@ -204,7 +194,7 @@ class Retrainer:
                     RetrainStatus.FAILED,
                 )
             with transaction(self._sessions) as session:
-                job = session.get(RetrainJob, started.job_id, with_for_update=True)
+                job = retrain_jobs.lock_job(session, started.job_id)
                 assert job is not None
                 if job.status == RetrainStatus.RUNNING:  # not abandoned by a retrain that took over
                     job.status, job.report, job.promoted = status, report, promoted
@@ -227,7 +217,7 @@ class Retrainer:
             parent_bytes = versions.get_version(session, parent_version, with_artifact=True)
             parent_data = parent_bytes.artifact
             lineage = _lineage(session, parent_version)
-            known = _has_contributions(session, lineage)
+            known = contributions.any_recorded(session, lineage)
         if kind == RetrainKind.INCREMENTAL and not known:
             # A version registered from outside the flywheel (trained elsewhere) says nothing
             # about which stored samples it learned, so adding to it would learn them twice.
@@ -304,9 +294,7 @@ class Retrainer:
         learned = {
             sid for sid, (action, _) in state.items() if action == ContributionAction.LEARNED
         }
-        new = self._batch(
-            Sample.status == SampleStatus.CANONICAL, Sample.split == Split.TRAIN, exclude=learned
-        )
+        new = self._batch(lambda session: samples.canonical_training(session, exclude=learned))
         gone_ids = self._rejected(learned)
         removable = [sid for sid in gone_ids if state[sid][1] is not None]
         changes = {
@@ -319,7 +307,7 @@ class Retrainer:
         candidate = artifact.load(parent_data, profile=self._profile).recommender
         recorded: list[tuple[str, ContributionAction, Any]] = []
         if removable:
-            gone = self._batch(Sample.id.in_(removable))
+            gone = self._batch(lambda session: samples.samples_by_id(session, removable))
             order = [gone.ids.index(sid) for sid in removable]
             weights = np.asarray([state[sid][1] for sid in removable], dtype=np.float32)
             candidate.unlearn(gone.images[order], gone.texts[order], gone.targets[order], weights)
@@ -335,7 +323,7 @@ class Retrainer:
     def _full(
         self, parent: ScanHDRecommender
     ) -> tuple[ScanHDRecommender | None, dict[str, int], list[tuple[str, ContributionAction, Any]]]:
-        data = self._batch(Sample.status == SampleStatus.CANONICAL, Sample.split == Split.TRAIN)
+        data = self._batch(samples.canonical_training)
         if not len(data):
             return None, {"learned": 0, "unlearned": 0, "needs_full_retrain": 0}, []
         # The parent's hyperparameters, as an artifact rebuilds a recommender from them.
@@ -372,22 +360,16 @@ class Retrainer:
             return []
         with self._sessions() as session:
             # Every rejected id, matched here: binding thousands of learned ids costs more.
-            rows = session.scalars(
-                select(Sample.id).where(Sample.status == SampleStatus.REJECTED).order_by(Sample.id)
-            ).all()
+            rows = samples.rejected_ids(session)
         return [sample_id for sample_id in rows if sample_id in learned]
 
     def _holdout_batch(self) -> Batch:
         """The held-out samples, read and embedded again only when their ids changed (a
         stored sample's content never changes: a revision is a new sample)."""
         with self._sessions() as session:
-            ids = list(
-                session.scalars(
-                    select(Sample.id).where(Sample.split == Split.HOLDOUT).order_by(Sample.id)
-                )
-            )
+            ids = samples.holdout_ids(session)
         if self._holdout is None or self._holdout.ids != ids:
-            self._holdout = self._batch(Sample.split == Split.HOLDOUT)
+            self._holdout = self._batch(samples.holdout_samples)
         return self._holdout
 
     def _right_of(self, version: str, recommender: ScanHDRecommender, holdout: Batch) -> Right:
@@ -398,13 +380,10 @@ class Retrainer:
                 return right
         return self._right(recommender, holdout)
 
-    def _batch(self, *conditions: Any, exclude: set[str] | None = None) -> Batch:
+    def _batch(self, read: Callable[[Session], list[Sample]]) -> Batch:
+        """The samples ``read`` reads (a store function), embedded in the same transaction."""
         with self._sessions() as session, session.begin():  # keeps embeddings computed here
-            if exclude is not None:
-                # Only the ids first: an update usually adds a handful to thousands learned.
-                ids = session.scalars(select(Sample.id).where(*conditions)).all()
-                conditions = (Sample.id.in_([i for i in ids if i not in exclude]),)
-            rows = list(session.scalars(select(Sample).where(*conditions).order_by(Sample.id)))
+            rows = read(session)
             images = image_embeddings(session, rows, self._encoder, self._photos)
         texts = text_embeddings(self._encoder, [row.instruction for row in rows], self._texts)
         annotations = annotate(
@@ -480,9 +459,7 @@ def enqueue(sessions: sessionmaker[Session], kind: RetrainKind, actor: str) -> s
     is already queued or running on any replica (the one-pending index decides a race)."""
     try:
         with transaction(sessions) as session:
-            pending = session.scalar(
-                select(RetrainJob.status).where(RetrainJob.status.in_(PENDING_RETRAIN_STATUSES))
-            )
+            pending = retrain_jobs.pending_status(session)
             if pending is not None:
                 raise ConflictError(f"a retrain is already {pending}")
             job = RetrainJob(
@@ -505,9 +482,7 @@ def claim(sessions: sessionmaker[Session], policy: RetrainPolicy, worker: str) -
     ``queued`` job runs.
     """
     with sessions() as session:
-        pending = session.scalar(
-            select(RetrainJob.status).where(RetrainJob.status.in_(PENDING_RETRAIN_STATUSES))
-        )
+        pending = retrain_jobs.pending_status(session)
     if pending is None or (
         pending == RetrainStatus.RUNNING and leases.held(sessions, RETRAIN_LEASE)
     ):
@@ -537,7 +512,7 @@ def requeue(sessions: sessionmaker[Session], started: Started) -> None:
     started.heartbeat.stop()
     with transaction(sessions) as session:
         if leases.holds(session, RETRAIN_LEASE, started.holder):
-            job = session.get(RetrainJob, started.job_id, with_for_update=True)
+            job = retrain_jobs.lock_job(session, started.job_id)
             if job is not None and job.status == RetrainStatus.RUNNING:
                 job.status = RetrainStatus.QUEUED
                 job.report = {**job.report, "requeued": {"at": utc_now().isoformat()}}
@@ -583,13 +558,7 @@ def _next_job(session: Session, holder: str) -> RetrainJob | None:
     if retry is not None:
         session.add(retry)
         return retry
-    job = session.scalars(
-        select(RetrainJob)
-        .where(RetrainJob.status == RetrainStatus.QUEUED)
-        .order_by(RetrainJob.started_at)
-        .limit(1)
-        .with_for_update()
-    ).first()
+    job = retrain_jobs.lock_oldest_queued(session)
     if job is not None:
         job.status, job.started_at = RetrainStatus.RUNNING, utc_now()
     return job
@@ -602,11 +571,7 @@ def _abandon_running(session: Session, found_by: str) -> list[RetrainJob]:
         "its retrain stopped before recording an outcome (its lease heartbeat stopped); "
         f"found when {found_by} took the lease"
     )
-    jobs = list(
-        session.scalars(
-            select(RetrainJob).where(RetrainJob.status == RetrainStatus.RUNNING).with_for_update()
-        )
-    )
+    jobs = retrain_jobs.lock_running(session)
     for job in jobs:
         logger.warning("retrain job %s abandoned: %s", job.id, reason)
         job.status, job.finished_at = RetrainStatus.ABANDONED, now
@@ -635,22 +600,12 @@ def _lineage(session: Session, version: str) -> list[str]:
     return chain
 
 
-def _has_contributions(session: Session, lineage: list[str]) -> bool:
-    """Whether any version of the lineage recorded the samples it learned."""
-    found = session.scalar(
-        select(Contribution.sample_id).where(Contribution.model_version.in_(lineage)).limit(1)
-    )
-    return found is not None
-
-
 def _learned_state(
     session: Session, lineage: list[str]
 ) -> dict[str, tuple[str, list[float] | None]]:
     """Per sample, its latest action along the lineage and the weights it was learned with."""
     rank = {version: index for index, version in enumerate(lineage)}
-    rows = session.scalars(
-        select(Contribution).where(Contribution.model_version.in_(lineage))
-    ).all()
+    rows = contributions.contributions_of(session, lineage)
     state: dict[str, tuple[str, list[float] | None]] = {}
     best: dict[str, int] = {}
     for row in rows:
