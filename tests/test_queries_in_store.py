@@ -1,16 +1,21 @@
-"""Every query lives in ``flywheel``'s store functions: no module of ``app`` builds SQL or runs a
-statement on a session or connection itself."""
+"""Every query lives in ``flywheel.store``'s functions: no module of ``app``, nor of ``flywheel``
+outside ``flywheel.store``, builds SQL or runs a statement on a session or connection itself."""
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
+from types import ModuleType
+
+import pytest
 
 import app
+import flywheel
 
-SQL_BUILDERS = {"select", "text", "func", "insert", "update", "delete"}
-"""The statement builders of ``sqlalchemy`` (and ``sqlalchemy.sql``) an app module may not use."""
-STATEMENT_CALLS = {"execute", "scalars", "scalar", "get", "query"}
+SQL_BUILDERS = {"select", "text", "func", "insert", "update", "delete", "and_", "or_", "aliased"}
+"""The statement builders of ``sqlalchemy`` (and ``sqlalchemy.sql``, ``sqlalchemy.orm``) that
+only the store may use."""
+STATEMENT_CALLS = {"execute", "scalars", "scalar", "get", "get_one", "refresh", "query"}
 """What runs a statement, on a receiver named below."""
 DATABASE_RECEIVERS = ("session", "connection", "database")
 """Receivers whose name ends in one of these: ``session``, ``self._session``, ``connection``."""
@@ -45,6 +50,7 @@ def test_the_rule_sees_each_way_of_querying_and_lets_store_calls_pass() -> None:
         [
             "from sqlalchemy import func, select",
             "from sqlalchemy.sql import text",
+            "from sqlalchemy.orm import Session, aliased",
             "import sqlalchemy",
             "sqlalchemy.select(Sample)",
             "session.execute(query)",
@@ -53,6 +59,8 @@ def test_the_rule_sees_each_way_of_querying_and_lets_store_calls_pass() -> None:
             "connection.execute(statement)",
             "database.execute('PRAGMA journal_mode=DELETE')",
             "session.query(ApiKey)",
+            "session.get_one(RecommendationRecord, answer_id)",
+            "session.refresh(item)",
             # Allowed: a store function, a dict's get, the SQLAlchemy error types.
             "from sqlalchemy.exc import SQLAlchemyError",
             "samples.list_samples(session, status=status)",
@@ -64,21 +72,31 @@ def test_the_rule_sees_each_way_of_querying_and_lets_store_calls_pass() -> None:
         "1: imports sqlalchemy.func",
         "1: imports sqlalchemy.select",
         "2: imports sqlalchemy.sql.text",
-        "4: uses sqlalchemy.select",
-        "5: calls session.execute",
-        "6: calls self._session.scalar",
-        "7: calls session.get",
-        "8: calls connection.execute",
-        "9: calls database.execute",
-        "10: calls session.query",
+        "3: imports sqlalchemy.orm.aliased",
+        "5: uses sqlalchemy.select",
+        "6: calls session.execute",
+        "7: calls self._session.scalar",
+        "8: calls session.get",
+        "9: calls connection.execute",
+        "10: calls database.execute",
+        "11: calls session.query",
+        "12: calls session.get_one",
+        "13: calls session.refresh",
     ]
 
 
-def test_no_app_module_builds_sql_or_runs_a_statement() -> None:
-    root = Path(app.__file__).parent
+def _outside_the_store(package: Path) -> list[Path]:
+    store = Path(flywheel.__file__).parent / "store"
+    return [path for path in sorted(package.rglob("*.py")) if store not in path.parents]
+
+
+@pytest.mark.parametrize("package", [app, flywheel], ids=lambda package: package.__name__)
+def test_no_module_outside_the_store_builds_sql_or_runs_a_statement(package: ModuleType) -> None:
+    assert package.__file__ is not None
+    root = Path(package.__file__).parent
     found = [
         f"{path.relative_to(root.parent)}:{violation}"
-        for path in sorted(root.rglob("*.py"))
+        for path in _outside_the_store(root)
         for violation in violations(path.read_text(encoding="utf-8"))
     ]
-    assert found == [], "queries belong in flywheel's store functions:\n" + "\n".join(found)
+    assert found == [], "queries belong in flywheel.store's functions:\n" + "\n".join(found)
