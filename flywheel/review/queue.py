@@ -1,4 +1,5 @@
-"""The expert review queue: items, leases, and the order reviewers see them in.
+"""The expert review queue: items and their leases (the order reviewers see them in is
+:func:`flywheel.store.review_items.list_queue`'s).
 
 An item is claimed with a lease; the claim is one conditional UPDATE, so on SQLite and
 PostgreSQL alike two reviewers can never hold the same item. An expired lease returns the item
