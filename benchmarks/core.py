@@ -50,14 +50,15 @@ def bench_inference(image_dim: int, text_dim: int, dim: int) -> float:
 
     Random labels make every one of the 243 configurations known, the joint decoding's worst
     case; random annotations with the default world's vocabulary sizes (60 regions, 16
-    objects) give the readers of the slots encoding their size.
+    objects) give the readers of the slots encoding their size. Random embeddings have no
+    photos to relight; relit views change the photo reader's fit, not its size.
     """
     profile = load_profile()
     rng = np.random.default_rng(0)
     images = rng.normal(size=(2048, image_dim)).astype(np.float32)
     texts = rng.normal(size=(2048, text_dim)).astype(np.float32)
     targets = rng.integers(0, 3, size=(2048, 5))
-    recommender = ScanHDRecommender(profile, Hyperparameters(dim=dim, epochs=0))
+    recommender = ScanHDRecommender(profile, Hyperparameters(dim=dim, epochs=0, relit_views=0))
     recommender.partial_fit(images, texts, targets, random_annotations(rng, 2048, text_dim))
     for _ in range(50):
         recommender.decide(recommender.scores(images[:1], texts[:1]))
