@@ -15,9 +15,9 @@ from sqlalchemy.orm import Session, sessionmaker
 from tqdm import tqdm
 
 from flywheel.review.routing import route_checked
-from flywheel.store import samples
+from flywheel.store import contributions, samples
 from flywheel.store.database import transaction
-from flywheel.store.models import Contribution, Sample
+from flywheel.store.models import Sample
 from flywheel.store.photos import PhotoStore
 from flywheel.store.vocabulary import ContributionAction, Provenance, Split
 from scanhd.arrays import FloatArray, IntArray
@@ -104,12 +104,14 @@ def import_dataset(
             )
             stored.append(row)
         if learned_by is not None:
-            session.add_all(
-                Contribution(
-                    sample_id=row.id, model_version=learned_by, action=ContributionAction.LEARNED
-                )
-                for row in stored
-                if row.split == Split.TRAIN
+            contributions.record(
+                session,
+                learned_by,
+                (
+                    (row.id, ContributionAction.LEARNED, None)
+                    for row in stored
+                    if row.split == Split.TRAIN
+                ),
             )
         results = check(stored, image_embeddings) if check is not None else None
         canonical = needs_review = 0

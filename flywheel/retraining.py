@@ -30,7 +30,7 @@ from flywheel.errors import ConflictError, ModelUnavailableError
 from flywheel.store import contributions, leases, retrain_jobs, samples, versions
 from flywheel.store.database import transaction
 from flywheel.store.embeddings import image_embeddings, relit_image_embeddings, text_embeddings
-from flywheel.store.models import Contribution, RetrainJob, Sample, new_id, utc_now
+from flywheel.store.models import RetrainJob, Sample, utc_now
 from flywheel.store.notifications import RETRAIN_CHANNEL, notify
 from flywheel.store.photos import PhotoStore
 from flywheel.store.vocabulary import ContributionAction, RetrainKind, RetrainStatus
@@ -159,17 +159,9 @@ class Retrainer:
         try:
             with transaction(self._sessions) as session:
                 _abandon_running(session, holder)
-                session.flush()  # the abandoned job leaves the one-pending index first
                 if retrain_jobs.has_queued(session):
                     raise ConflictError("a retrain is already queued")
-                job = RetrainJob(
-                    id=new_id(),
-                    kind=kind,
-                    started_by=actor,
-                    status=RetrainStatus.RUNNING,
-                    report={},
-                )
-                session.add(job)
+                job = retrain_jobs.add_job(session, kind, actor, RetrainStatus.RUNNING)
         except BaseException:
             leases.release(self._sessions, RETRAIN_LEASE, holder)
             raise
@@ -271,15 +263,7 @@ class Retrainer:
                 f"held-out average Exact {_percent(before):.1f} -> {_percent(after):.1f}"
             )
             versions.add_version(session, artifact.to_bytes(candidate, manifest), manifest, note)
-            for sample_id, action, recorded in weights:
-                session.add(
-                    Contribution(
-                        sample_id=sample_id,
-                        model_version=version,
-                        action=action,
-                        weights=recorded,
-                    )
-                )
+            contributions.record(session, version, weights)
             if promoted:
                 versions.set_active(session, version, "retrain")
         self._scored = (version, holdout.ids, right_after)
@@ -288,7 +272,7 @@ class Retrainer:
 
     def _incremental(
         self, parent_data: bytes, lineage: list[str]
-    ) -> tuple[ScanHDRecommender | None, dict[str, int], list[tuple[str, ContributionAction, Any]]]:
+    ) -> tuple[ScanHDRecommender | None, dict[str, int], list[contributions.Action]]:
         with self._sessions() as session:
             state = _learned_state(session, lineage)
         learned = {
@@ -305,7 +289,7 @@ class Retrainer:
         if not len(new) and not removable:
             return None, changes, []
         candidate = artifact.load(parent_data, profile=self._profile).recommender
-        recorded: list[tuple[str, ContributionAction, Any]] = []
+        recorded: list[contributions.Action] = []
         if removable:
             gone = self._batch(lambda session: samples.samples_by_id(session, removable))
             order = [gone.ids.index(sid) for sid in removable]
@@ -322,7 +306,7 @@ class Retrainer:
 
     def _full(
         self, parent: ScanHDRecommender
-    ) -> tuple[ScanHDRecommender | None, dict[str, int], list[tuple[str, ContributionAction, Any]]]:
+    ) -> tuple[ScanHDRecommender | None, dict[str, int], list[contributions.Action]]:
         data = self._batch(samples.canonical_training)
         if not len(data):
             return None, {"learned": 0, "unlearned": 0, "needs_full_retrain": 0}, []
@@ -462,10 +446,7 @@ def enqueue(sessions: sessionmaker[Session], kind: RetrainKind, actor: str) -> s
             pending = retrain_jobs.pending_status(session)
             if pending is not None:
                 raise ConflictError(f"a retrain is already {pending}")
-            job = RetrainJob(
-                id=new_id(), kind=kind, started_by=actor, status=RetrainStatus.QUEUED, report={}
-            )
-            session.add(job)
+            job = retrain_jobs.add_job(session, kind, actor, RetrainStatus.QUEUED)
             notify(session, RETRAIN_CHANNEL)
     except IntegrityError as exc:
         raise ConflictError("a retrain is already queued") from exc
@@ -542,22 +523,14 @@ def _started(
 
 def _next_job(session: Session, holder: str) -> RetrainJob | None:
     """The job the lease's new ``holder`` runs, marked ``running`` (see :func:`claim`)."""
-    retry = None
+    # At most one job runs (the one-pending index), so at most one is abandoned here.
     for dead in _abandon_running(session, holder):
         if dead.retries is None:
-            retry = RetrainJob(
-                id=new_id(),
-                kind=dead.kind,
-                started_by=dead.started_by,
-                status=RetrainStatus.RUNNING,
-                report={},
-                retries=dead.id,
+            retry = retrain_jobs.add_job(
+                session, dead.kind, dead.started_by, RetrainStatus.RUNNING, retries=dead.id
             )
             dead.report = {**dead.report, "retried_by": retry.id}
-    session.flush()  # the abandoned job leaves the one-pending index before its retry enters
-    if retry is not None:
-        session.add(retry)
-        return retry
+            return retry
     job = retrain_jobs.lock_oldest_queued(session)
     if job is not None:
         job.status, job.started_at = RetrainStatus.RUNNING, utc_now()
@@ -565,17 +538,15 @@ def _next_job(session: Session, holder: str) -> RetrainJob | None:
 
 
 def _abandon_running(session: Session, found_by: str) -> list[RetrainJob]:
-    """Mark every ``running`` job abandoned, saying when and why (``found_by`` took the lease)."""
-    now = utc_now()
+    """Mark every ``running`` job abandoned, saying when and why (``found_by`` took the lease);
+    written at once, so that a job added after them finds the one-pending index free."""
     reason = (
         "its retrain stopped before recording an outcome (its lease heartbeat stopped); "
         f"found when {found_by} took the lease"
     )
-    jobs = retrain_jobs.lock_running(session)
+    jobs = retrain_jobs.abandon_running(session, reason=reason, at=utc_now())
     for job in jobs:
         logger.warning("retrain job %s abandoned: %s", job.id, reason)
-        job.status, job.finished_at = RetrainStatus.ABANDONED, now
-        job.report = {**job.report, "abandoned": {"at": now.isoformat(), "reason": reason}}
     return jobs
 
 

@@ -1,16 +1,22 @@
-"""Retrain jobs: the newest, one by id, what changed since the last one started, and the pending
-job's rows as the retrain queue reads and locks them."""
+"""Retrain jobs: the newest, one by id, what changed since the last one started, the pending
+job's rows as the retrain queue reads and locks them, and the jobs it adds and abandons."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from datetime import datetime
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from flywheel.errors import NotFoundError
-from flywheel.store.models import RetrainJob, SampleEvent
-from flywheel.store.vocabulary import PENDING_RETRAIN_STATUSES, RetrainStatus, SampleStatus
+from flywheel.store.models import RetrainJob, SampleEvent, new_id
+from flywheel.store.vocabulary import (
+    PENDING_RETRAIN_STATUSES,
+    RetrainKind,
+    RetrainStatus,
+    SampleStatus,
+)
 
 SETTLED = (SampleStatus.CANONICAL, SampleStatus.REJECTED)
 """The statuses whose samples a retrain learns or unlearns."""
@@ -86,3 +92,31 @@ def lock_oldest_queued(session: Session) -> RetrainJob | None:
         .limit(1)
         .with_for_update()
     ).first()
+
+
+def add_job(
+    session: Session,
+    kind: RetrainKind,
+    started_by: str,
+    status: RetrainStatus,
+    *,
+    retries: str | None = None,
+) -> RetrainJob:
+    """A new job, ``queued`` or ``running`` (``retries``: the abandoned job it runs again); the
+    one-pending index refuses it when the transaction writes it if another job is pending."""
+    job = RetrainJob(
+        id=new_id(), kind=kind, started_by=started_by, status=status, report={}, retries=retries
+    )
+    session.add(job)
+    return job
+
+
+def abandon_running(session: Session, *, reason: str, at: datetime) -> list[RetrainJob]:
+    """Mark every ``running`` job (:func:`lock_running`) abandoned at ``at`` for ``reason``, and
+    write it now: the abandoned jobs leave the one-pending index before a new job enters it."""
+    jobs = lock_running(session)
+    for job in jobs:
+        job.status, job.finished_at = RetrainStatus.ABANDONED, at
+        job.report = {**job.report, "abandoned": {"at": at.isoformat(), "reason": reason}}
+    session.flush()
+    return jobs

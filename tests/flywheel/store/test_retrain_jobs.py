@@ -1,5 +1,5 @@
-"""Retrain jobs read back, and the trigger's count of settled samples, on a real database
-(SQLite file and PostgreSQL)."""
+"""Retrain jobs added, abandoned and read back, and the trigger's count of settled samples, on a
+real database (SQLite file and PostgreSQL)."""
 
 from __future__ import annotations
 
@@ -10,11 +10,12 @@ import pytest
 from sqlalchemy.orm import Session, sessionmaker
 
 from flywheel.errors import NotFoundError
-from flywheel.store import samples
+from flywheel.store import retrain_jobs, samples
 from flywheel.store.database import transaction
 from flywheel.store.models import RetrainJob, utc_now
 from flywheel.store.photo_directory import DirectoryPhotoStore
 from flywheel.store.retrain_jobs import get_job, list_jobs, settled_since_last_start
+from flywheel.store.vocabulary import RetrainKind, RetrainStatus
 from tests.flywheel.review.test_queue import add_sample
 
 
@@ -66,3 +67,22 @@ def test_the_trigger_counts_samples_settled_since_the_last_job_started(
         samples.set_status(session, rows[3], "needs_review", actor="test", reason="after")
     with sessions() as session:
         assert settled_since_last_start(session) == 1
+
+
+def test_a_job_added_after_the_running_one_is_abandoned_takes_its_place_in_one_transaction(
+    sessions: sessionmaker[Session],
+) -> None:
+    kind, running = RetrainKind.INCREMENTAL, RetrainStatus.RUNNING
+    with transaction(sessions) as session:
+        dead = retrain_jobs.add_job(session, kind, "worker-a", running).id
+    at = utc_now()
+    with transaction(sessions) as session:
+        abandoned = retrain_jobs.abandon_running(session, reason="its worker died", at=at)
+        retry = retrain_jobs.add_job(session, kind, "worker-a", running, retries=abandoned[0].id).id
+    with sessions() as session:
+        old, new = get_job(session, dead), get_job(session, retry)
+        assert [job.id for job in abandoned] == [dead]
+        assert (old.status, old.finished_at) == ("abandoned", at)
+        assert old.report == {"abandoned": {"at": at.isoformat(), "reason": "its worker died"}}
+        assert (new.status, new.retries, new.report) == ("running", dead, {})
+        assert retrain_jobs.pending_status(session) == "running"
