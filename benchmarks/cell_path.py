@@ -37,6 +37,7 @@ from benchmarks.serving import (
     listening_pids,
     running_server,
     speed_arguments,
+    worker_processes,
 )
 from flywheel.synth.world import default_world
 
@@ -56,6 +57,9 @@ class Phase:
     wall_s: float
     client_cpu_s: float
     server_cpu_s: float
+    worker_cpu_s: float
+    """CPU time of ``scanhd worker`` meanwhile: the checks and retrains it runs share the
+    web workers' cores."""
     seconds: list[float]
     statuses: list[int]
     flagged: list[bool]
@@ -102,11 +106,12 @@ def load(
     seconds: float,
     pairs: Sequence[tuple[str, str]],
     server_pids: Sequence[int],
+    worker_pids: Sequence[int] = (),
 ) -> Phase:
     """One phase of :mod:`benchmarks.load` in its own process, with the CPU time of the server
-    processes (the supervisor's is negligible beside its workers')."""
+    processes (the supervisor's is negligible beside its workers') and of ``worker_pids``."""
     plan = {"url": url, "key": key, "concurrency": concurrency, "seconds": seconds, "pairs": pairs}
-    before = cpu_seconds(server_pids)
+    before, worker_before = cpu_seconds(server_pids), cpu_seconds(worker_pids)
     done = subprocess.run(
         [sys.executable, "-m", "benchmarks.load"],
         input=json.dumps(plan),
@@ -117,7 +122,12 @@ def load(
         timeout=seconds + 120,
     )
     outcome: dict[str, Any] = json.loads(done.stdout)
-    return Phase(concurrency=concurrency, server_cpu_s=cpu_seconds(server_pids) - before, **outcome)
+    return Phase(
+        concurrency=concurrency,
+        server_cpu_s=cpu_seconds(server_pids) - before,
+        worker_cpu_s=cpu_seconds(worker_pids) - worker_before,
+        **outcome,
+    )
 
 
 def cpu_seconds(pids: Sequence[int]) -> float:
@@ -177,6 +187,7 @@ def bench_cell_path(
     world: Path,
     log_dir: Path,
     seconds: float,
+    worker_pids: Sequence[int] = (),
 ) -> None:
     pairs = cell_pairs(world, PAIRS)
     service_pids = listening_pids(service_port)
@@ -190,7 +201,7 @@ def bench_cell_path(
                 floor_url, "", concurrency, seconds, pairs, floor_pids
             )
             phases["service"][concurrency] = load(
-                service_url, cell_key, concurrency, seconds, pairs, service_pids
+                service_url, cell_key, concurrency, seconds, pairs, service_pids, worker_pids
             )
     report(phases, workers)
 
@@ -235,6 +246,12 @@ def report(phases: dict[str, dict[int, Phase]], workers: int) -> None:
             1e3 * service.server_cpu_s / max(1, service.answered),
             "ms",
         )
+        row(
+            f"{name}: scanhd worker CPU per answer",
+            1e3 * service.worker_cpu_s / max(1, service.answered),
+            "ms",
+            note="checks and retrains, on the same cores",
+        )
         row(f"{name}: client CPU per request", 1e3 * service.client_cpu_s / total, "ms")
     single = phases["service"][1]
     for stage in STAGES:
@@ -255,6 +272,7 @@ def bench_cell_path_of(
         default_world(source),
         service_dir,
         phase_seconds,
+        worker_processes(server),
     )
 
 

@@ -52,6 +52,7 @@ from benchmarks.serving import (
     restart,
     running_server,
     wait_until_ready,
+    worker_processes,
 )
 from benchmarks.traffic import Traffic, describe_failures, failures
 from flywheel.store.database import sqlite_url
@@ -158,18 +159,6 @@ def kill_during_retrain(target: Target, traffic: Traffic) -> tuple[float, str]:
             )
         )
     return killed, "; ".join(notes)
-
-
-def worker_processes(server: Server) -> list[int]:
-    """The ``scanhd worker`` processes that ``scanhd serve`` started (its single-machine mode)."""
-    found = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        with contextlib.suppress(OSError):
-            parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])
-            command = (stat.parent / "cmdline").read_bytes().split(b"\0")
-            if parent == server.process.pid and b"app.worker.loop" in command:
-                found.append(int(stat.parent.name))
-    return found
 
 
 def fill_photo_disk(target: Target, traffic: Traffic) -> tuple[float, str]:

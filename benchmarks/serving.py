@@ -115,6 +115,18 @@ def listening_pids(port: int) -> list[int]:
     return sorted(pids)
 
 
+def worker_processes(server: Server) -> list[int]:
+    """The ``scanhd worker`` processes that ``scanhd serve`` started (its single-machine mode)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError):
+            parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+            command = (stat.parent / "cmdline").read_bytes().split(b"\0")
+            if parent == server.process.pid and b"app.worker.loop" in command:
+                found.append(int(stat.parent.name))
+    return found
+
+
 def rss_bytes(pid: int) -> int:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
