@@ -16,7 +16,7 @@ from sqlalchemy.orm import Session
 
 from flywheel.errors import ConflictError
 from flywheel.store import review_items, samples
-from flywheel.store.models import ReviewItem, new_id, utc_now
+from flywheel.store.models import ReviewItem, utc_now
 from flywheel.store.vocabulary import ReviewSource, ReviewStatus
 
 DEFAULT_LEASE = timedelta(minutes=15)
@@ -47,23 +47,18 @@ def enqueue(
         existing.priority = max(existing.priority, _priority(source, reasons))
         existing.uncertainty = max(existing.uncertainty, uncertainty)
         return existing
-    item_id = new_id()
-    item = ReviewItem(
-        id=item_id,
-        sample_id=sample_id,
-        recommendation_id=recommendation_id,
-        group_key=_group_key(session, sample_id) or item_id,
+    return review_items.add_item(
+        session,
         source=source,
         priority=_priority(source, reasons),
-        uncertainty=float(uncertainty),
+        uncertainty=uncertainty,
         reasons=reasons,
+        sample_id=sample_id,
+        recommendation_id=recommendation_id,
+        group_key=_group_key(session, sample_id),
         suggestion=suggestion,
-        round=round_,
-        status=ReviewStatus.OPEN,
+        round_=round_,
     )
-    session.add(item)
-    session.flush()
-    return item
 
 
 def _group_key(session: Session, sample_id: str | None) -> str | None:
@@ -129,6 +124,5 @@ def _changed(
 def release(session: Session, item_id: str, reviewer: str) -> ReviewItem:
     """Give the item back to the queue (a skip)."""
     item = holding(session, item_id, reviewer)
-    item.status, item.claimed_by, item.lease_expires_at = ReviewStatus.OPEN, None, None
-    session.flush()
+    review_items.reopen_item(session, item)
     return item

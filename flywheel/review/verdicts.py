@@ -175,7 +175,8 @@ def _apply(
             round_limit=round_limit,
             refiner=refiner,
         )
-    row = Verdict(
+    row = review_items.add_verdict(
+        session,
         item_id=item.id,
         sample_id=item.sample_id or (sample.id if sample is not None else None),
         reviewer=reviewer,
@@ -185,8 +186,6 @@ def _apply(
         feedback=[{"criterion": e.criterion, "note": e.note} for e in verdict.feedback],
         revision_id=revision_id,
     )
-    session.add(row)
-    session.flush()
     return VerdictOutcome(row, sample, requeued)
 
 

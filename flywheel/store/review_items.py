@@ -1,12 +1,14 @@
-"""The review items: what they are about and what was last decided on them (a fixed number of
-queries whatever the number of items), the queue's pages and depth, and the conditional updates
-that claim, release and close them one by one or a key's views at once."""
+"""The review items: the items and verdicts added, what they are about and what was last decided
+on them (a fixed number of queries whatever the number of items), the queue's pages and depth,
+and the conditional updates that claim, release and close them one by one or a key's views at
+once."""
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
+from typing import Any
 
 from sqlalchemy import ColumnElement, and_, func, or_, select, update
 from sqlalchemy.orm import Session, aliased
@@ -18,9 +20,10 @@ from flywheel.store.models import (
     ReviewItem,
     Sample,
     Verdict,
+    new_id,
     utc_now,
 )
-from flywheel.store.vocabulary import ReviewStatus
+from flywheel.store.vocabulary import Decision, ReviewSource, ReviewStatus
 
 
 @dataclass(frozen=True)
@@ -37,6 +40,75 @@ class ItemRows:
         subject = self.sample or self.recommendation
         assert subject is not None
         return subject
+
+
+def add_item(
+    session: Session,
+    *,
+    source: ReviewSource,
+    priority: int,
+    uncertainty: float,
+    reasons: list[dict[str, Any]],
+    sample_id: str | None,
+    recommendation_id: str | None,
+    group_key: str | None,
+    suggestion: dict[str, Any] | None,
+    round_: int,
+) -> ReviewItem:
+    """A new open item about the sample or the recommendation, written now; ``group_key`` is the
+    key whose views are reviewed together with it (the item's own id when it has none)."""
+    item_id = new_id()
+    item = ReviewItem(
+        id=item_id,
+        sample_id=sample_id,
+        recommendation_id=recommendation_id,
+        group_key=group_key or item_id,
+        source=source,
+        priority=priority,
+        uncertainty=float(uncertainty),
+        reasons=reasons,
+        suggestion=suggestion,
+        round=round_,
+        status=ReviewStatus.OPEN,
+    )
+    session.add(item)
+    session.flush()
+    return item
+
+
+def reopen_item(session: Session, item: ReviewItem) -> None:
+    """Give the item back to the queue, open and held by nobody, written now."""
+    item.status, item.claimed_by, item.lease_expires_at = ReviewStatus.OPEN, None, None
+    session.flush()
+
+
+def add_verdict(
+    session: Session,
+    *,
+    item_id: str,
+    sample_id: str | None,
+    reviewer: str,
+    decision: Decision,
+    parameters: dict[str, Any] | None,
+    instruction: str | None,
+    feedback: list[dict[str, str]],
+    revision_id: str | None,
+) -> Verdict:
+    """A reviewer's verdict on the item, written now (``revision_id``: the sample a revision
+    made)."""
+    row = Verdict(
+        item_id=item_id,
+        sample_id=sample_id,
+        reviewer=reviewer,
+        decision=decision,
+        parameters=parameters,
+        instruction=instruction,
+        feedback=feedback,
+        revision_id=revision_id,
+    )
+    session.add(row)
+    session.flush()
+    return row
 
 
 def item_rows(session: Session, item: ReviewItem) -> ItemRows:

@@ -1,5 +1,5 @@
-"""Review items' rows read in bulk and their last verdicts, on a real database (SQLite file and
-PostgreSQL)."""
+"""Review items and verdicts added, items' rows read in bulk and their last verdicts, on a real
+database (SQLite file and PostgreSQL)."""
 
 from __future__ import annotations
 
@@ -16,14 +16,20 @@ from flywheel.review.verdicts import VerdictInput, ViewVerdict
 from flywheel.store.database import transaction
 from flywheel.store.photo_directory import DirectoryPhotoStore
 from flywheel.store.review_items import (
+    add_item,
+    add_verdict,
     get_item,
     item_rows,
     items_rows,
     last_group_decisions,
     last_verdict,
+    reopen_item,
+    reread_item,
 )
+from flywheel.store.vocabulary import Decision, ReviewSource
 from scanhd.profile import SensorProfile
 from tests.flywheel.review.test_groups import judge, queued_key
+from tests.flywheel.review.test_queue import add_sample
 from tests.flywheel.store.conftest import ADVICE, add_recommendation
 
 
@@ -118,3 +124,61 @@ def test_the_last_group_decisions_are_those_of_the_latest_closing(
     with sessions() as session:
         assert sorted(last_group_decisions(session, "k-group")) == ["accept", "accept", "reject"]
         assert last_group_decisions(session, "another-key") == []
+
+
+def test_items_and_verdicts_are_written_when_added_and_a_reopened_item_is_held_by_nobody(
+    sessions: sessionmaker[Session], tmp_path: Path
+) -> None:
+    photos = DirectoryPhotoStore(tmp_path / "photos")
+    fields: dict[str, Any] = {"priority": 21, "uncertainty": 0.25, "suggestion": None}
+    with transaction(sessions) as session:
+        sample = add_sample(session, photos, key="k-added")
+        keyed = add_item(
+            session,
+            source=ReviewSource.CHECK,
+            reasons=[{"name": "instruction"}],
+            sample_id=sample.id,
+            recommendation_id=None,
+            group_key="k-added",
+            round_=1,
+            **fields,
+        )
+        live = add_item(
+            session,
+            source=ReviewSource.LIVE,
+            reasons=[],
+            sample_id=None,
+            recommendation_id=add_recommendation(session, photos, seed=5).id,
+            group_key=None,
+            round_=0,
+            **fields,
+        )
+        assert keyed.created_at is not None and live.created_at is not None  # written already
+        verdict = add_verdict(
+            session,
+            item_id=keyed.id,
+            sample_id=sample.id,
+            reviewer="ana",
+            decision=Decision.ACCEPT,
+            parameters=None,
+            instruction=None,
+            feedback=[{"criterion": "parameters", "note": "fine"}],
+            revision_id=None,
+        )
+        assert verdict.created_at is not None
+    with transaction(sessions) as session:
+        queue.claim(session, live.id, "ana")
+        reopen_item(session, reread_item(session, live.id))
+    with sessions() as session:
+        assert (keyed.group_key, keyed.status, keyed.round) == ("k-added", "open", 1)
+        assert live.group_key == live.id  # no key: reviewed on its own
+        reopened = get_item(session, live.id)
+        assert (reopened.status, reopened.claimed_by, reopened.lease_expires_at) == (
+            "open",
+            None,
+            None,
+        )
+        found = last_verdict(session, keyed.id)
+        assert found is not None and found[0].id == verdict.id
+        assert found[1] is not None and found[1].id == sample.id
+        assert found[0].feedback == [{"criterion": "parameters", "note": "fine"}]
