@@ -16,7 +16,11 @@ from app.registry import ModelRegistry
 from flywheel.store.keys import Caller
 from flywheel.store.models import RecommendationRecord
 from flywheel.store.photos import PhotoStore
-from flywheel.store.records import find_recommendation_by_idempotency, idempotency_key
+from flywheel.store.records import (
+    add_recommendation,
+    find_recommendation_by_idempotency,
+    idempotency_key,
+)
 from flywheel.store.vocabulary import Triage
 from scanhd.encoders.base import Encoder
 from scanhd.images import decode_image
@@ -122,7 +126,7 @@ class Recommending:
             with self._sessions() as session, session.begin():
                 record.photo_sha256 = self._photos.put(session, request.image)
                 record.latency_ms = round((time.perf_counter() - started) * 1000, 3)
-                session.add(record)
+                add_recommendation(session, record)
         except IntegrityError:
             # The same client request id raced in from another thread or replica.
             with self._sessions() as session:

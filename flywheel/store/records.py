@@ -63,6 +63,12 @@ class FeedbackInput:
     client_feedback_id: str | None
 
 
+def add_recommendation(session: Session, record: RecommendationRecord) -> None:
+    """Store an answer; one whose idempotency key another answer has already raises
+    :class:`~sqlalchemy.exc.IntegrityError` when the transaction writes it (a retry raced in)."""
+    session.add(record)
+
+
 def record_feedback(
     session: Session,
     profile: SensorProfile,

@@ -3,9 +3,11 @@ from typing import Any
 
 import pytest
 from sqlalchemy import func, select
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from flywheel.errors import NotFoundError
+from flywheel.store import records
 from flywheel.store.database import transaction
 from flywheel.store.models import (
     Feedback,
@@ -69,6 +71,36 @@ def test_a_recommendation_is_found_by_its_idempotency_key(
         other = idempotency_key(record.api_key_id, "cell-8", "job-1")
         assert find_recommendation_by_idempotency(session, other) is None
         assert find_recommendation_by_idempotency(session, None) is None
+
+
+def test_an_answer_is_stored_once_per_idempotency_key(
+    sessions: sessionmaker[Session], tmp_path: Path
+) -> None:
+    with transaction(sessions) as session:
+        earlier = add_recommendation(session, DirectoryPhotoStore(tmp_path))
+    key = idempotency_key(earlier.api_key_id, None, "job-1")
+
+    def answer() -> RecommendationRecord:
+        return RecommendationRecord(
+            api_key_id=earlier.api_key_id,
+            idempotency_key=key,
+            photo_sha256=earlier.photo_sha256,
+            instruction=earlier.instruction,
+            model_version=earlier.model_version,
+            parameters=earlier.parameters,
+            review_recommended=False,
+            latency_ms=4.0,
+        )
+
+    first = answer()
+    with transaction(sessions) as session:
+        records.add_recommendation(session, first)
+    with pytest.raises(IntegrityError), transaction(sessions) as session:
+        records.add_recommendation(session, answer())  # the same client request raced in
+    with sessions() as session:
+        found = find_recommendation_by_idempotency(session, key)
+        assert found is not None and found.id == first.id and found.latency_ms == 4.0
+        assert count(session, RecommendationRecord) == 2
 
 
 def test_feedback_becomes_a_candidate_triplet_with_its_audit_row(
