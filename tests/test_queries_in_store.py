@@ -1,5 +1,6 @@
 """Every query lives in ``flywheel.store``'s functions: no module of ``app``, nor of ``flywheel``
-outside ``flywheel.store``, builds SQL or runs a statement on a session or connection itself."""
+outside ``flywheel.store``, builds SQL, runs a statement or writes a row (``add``, ``flush``, ...)
+on a session or connection itself."""
 
 from __future__ import annotations
 
@@ -17,6 +18,8 @@ SQL_BUILDERS = {"select", "text", "func", "insert", "update", "delete", "and_", 
 only the store may use."""
 STATEMENT_CALLS = {"execute", "scalars", "scalar", "get", "get_one", "refresh", "query"}
 """What runs a statement, on a receiver named below."""
+WRITE_CALLS = {"add", "add_all", "delete", "flush", "merge"}
+"""What writes rows (or queues them for writing), on a receiver named below."""
 DATABASE_RECEIVERS = ("session", "connection", "database")
 """Receivers whose name ends in one of these: ``session``, ``self._session``, ``connection``."""
 
@@ -38,7 +41,7 @@ def violations(source: str) -> list[str]:
         elif (
             isinstance(node, ast.Call)
             and isinstance(node.func, ast.Attribute)
-            and node.func.attr in STATEMENT_CALLS
+            and node.func.attr in STATEMENT_CALLS | WRITE_CALLS
             and ast.unparse(node.func.value).lower().endswith(DATABASE_RECEIVERS)
         ):
             found.append((node.lineno, f"calls {ast.unparse(node.func)}"))
@@ -61,11 +64,17 @@ def test_the_rule_sees_each_way_of_querying_and_lets_store_calls_pass() -> None:
             "session.query(ApiKey)",
             "session.get_one(RecommendationRecord, answer_id)",
             "session.refresh(item)",
-            # Allowed: a store function, a dict's get, the SQLAlchemy error types.
+            "session.add(job)",
+            "self._session.add_all(rows)",
+            "session.delete(item)",
+            "session.flush()",
+            "session.merge(record)",
+            # Allowed: a store function, a dict's get, a set's add, the SQLAlchemy error types.
             "from sqlalchemy.exc import SQLAlchemyError",
             "samples.list_samples(session, status=status)",
             "form.get('instruction')",
             "self.retrainer.execute(started)",
+            "seen.add(sample_id)",
         ]
     )
     assert violations(source) == [
@@ -82,6 +91,11 @@ def test_the_rule_sees_each_way_of_querying_and_lets_store_calls_pass() -> None:
         "11: calls session.query",
         "12: calls session.get_one",
         "13: calls session.refresh",
+        "14: calls session.add",
+        "15: calls self._session.add_all",
+        "16: calls session.delete",
+        "17: calls session.flush",
+        "18: calls session.merge",
     ]
 
 
@@ -91,7 +105,9 @@ def _outside_the_store(package: Path) -> list[Path]:
 
 
 @pytest.mark.parametrize("package", [app, flywheel], ids=lambda package: package.__name__)
-def test_no_module_outside_the_store_builds_sql_or_runs_a_statement(package: ModuleType) -> None:
+def test_no_module_outside_the_store_builds_sql_runs_a_statement_or_writes(
+    package: ModuleType,
+) -> None:
     assert package.__file__ is not None
     root = Path(package.__file__).parent
     found = [
