@@ -9,8 +9,8 @@
    (``GET /readyz`` model version), its median and max over ``--verdicts`` verdicts from the
    worker's start on, against 2 s;
 2. ``/v1/recommend`` p50/p99 on A at concurrency 8 with the worker idle, then while a full
-   retrain runs in the worker (only while its job is ``running``), and the ratio of the p99s
-   against "at most 2x".
+   retrain runs in the worker (only while its job is ``running``; a worker started again
+   without the retrain trigger), and the ratio of the p99s against "at most 2x".
 """
 
 from __future__ import annotations
@@ -154,11 +154,29 @@ class VerdictServed:
     """Until B answered the verdict."""
     job: dict[str, Any] | None
     """The retrain job that made the served model, if found."""
+    rounds: int
+    """Review rounds until the revision was canonical (2: the checks sent it back once)."""
+
+
+def give_verdict(
+    b: ServerProcess, item_id: str, reviewer: str, verdict: dict[str, Any]
+) -> tuple[dict[str, Any], float]:
+    """Claim the item on B and give it ``verdict``; -> the answer and the seconds it took."""
+    status, claimed = request(b.port, "POST", f"/v1/review/{item_id}/claim", reviewer)
+    if status != 200:
+        raise RuntimeError(f"claim answered {status}: {claimed}")
+    sent = time.monotonic()
+    status, given = request(b.port, "POST", f"/v1/review/{item_id}/verdict", reviewer, verdict)
+    if status != 200:
+        raise RuntimeError(f"verdict answered {status}: {given}")
+    return given, time.monotonic() - sent
 
 
 def verdict_served(a: Server, b: ServerProcess, world: Path, number: int) -> VerdictServed:
     """A revise verdict on B (of a photo made new by ``number``), until A and B both serve a
-    model other than the one before."""
+    model other than the one before. A revision the checks send back for another round (once
+    the consistency reference disagrees with its level) is accepted there: the delay runs from
+    the verdict that made it canonical."""
     [(path, instruction)] = cell_pairs(world, 1)
     item = saturated_review_item(a, numbered(Path(path).read_bytes(), -1 - number), instruction)
     reviewer = item["reviewer"]
@@ -167,26 +185,26 @@ def verdict_served(a: Server, b: ServerProcess, world: Path, number: int) -> Ver
         load_profile(), "exposure_time", parameters["exposure_time"]
     )
     before = model_version(a.port)
-    status, claimed = request(b.port, "POST", f"/v1/review/{item['id']}/claim", reviewer)
-    if status != 200:
-        raise RuntimeError(f"claim answered {status}: {claimed}")
     verdict = {"decision": "revise", "parameters": parameters}
-    sent = time.monotonic()
-    status, given = request(b.port, "POST", f"/v1/review/{item['id']}/verdict", reviewer, verdict)
-    if status != 200:
-        raise RuntimeError(f"verdict answered {status}: {given}")
-    answered_s = time.monotonic() - sent
+    given, answered_s = give_verdict(b, item["id"], reviewer, verdict)
+    sent = time.monotonic() - answered_s
+    rounds = 1
+    while given.get("requeued_item_id"):
+        given, answered_s = give_verdict(
+            b, given["requeued_item_id"], reviewer, {"decision": "accept"}
+        )
+        sent, rounds = time.monotonic() - answered_s, rounds + 1
 
     def served_by_both() -> bool:
         version = model_version(a.port)
         return version not in (before, "None") and model_version(b.port) == version
 
     waited = _wait(served_by_both, LEARNED_WITHIN_S, "verdict -> served by both")
-    delay = answered_s + (waited if waited is not None else LEARNED_WITHIN_S)
+    delay = time.monotonic() - sent if waited is not None else LEARNED_WITHIN_S
     served = model_version(a.port)
     _, jobs = request(a.port, "GET", "/v1/models/retrain?limit=20", a.admin_key)
     found = [job for job in jobs.get("data", []) if job["candidate_version"] == served]
-    return VerdictServed(delay, answered_s, found[0] if found else None)
+    return VerdictServed(delay, answered_s, found[0] if found else None, rounds)
 
 
 def bench_verdict_served(a: Server, b: ServerProcess, world: Path, verdicts: int) -> None:
@@ -210,7 +228,14 @@ def bench_verdict_served(a: Server, b: ServerProcess, world: Path, verdicts: int
         "the incremental retrain itself: the worker and each web worker's model follower are "
         f"woken by NOTIFY (their polls, {POLL_S:g} s and SCANHD_MODEL_POLL_SECONDS, the fallback)",
     )
-    row("  max", max(delays), "s", at_most(2), f"the first: {delays[0]:.3f} s")
+    again = sum(result.rounds > 1 for result in results)
+    row(
+        "  max",
+        max(delays),
+        "s",
+        at_most(2),
+        f"the first: {delays[0]:.3f} s; {again} revisions sent back by the checks and accepted",
+    )
     row(
         "  of which B answered the verdict: median",
         statistics.median(result.answered_s for result in results),
@@ -384,6 +409,27 @@ def topology(source: Path, directory: Path) -> Iterator[Topology]:
         yield Topology(url, a, b, worker)
 
 
+@contextlib.contextmanager
+def retrain_on_request_only(
+    running: Topology, directory: Path
+) -> Iterator[subprocess.Popen[bytes]]:
+    """The worker replaced by one without the retrain trigger: the training samples the load
+    phase adds would otherwise queue an incremental retrain (which learns them at the web
+    workers' priority) before the full one the phase requests."""
+    stop(running.worker)
+    worker = start_worker(
+        running.url,
+        directory / "worker",
+        directory / "worker-on-request.log",
+        retrain_tolerance_points=TOLERANCE_POINTS,
+        retrain_after_samples=0,
+    )
+    try:
+        yield worker
+    finally:
+        stop(worker)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument(
@@ -410,9 +456,10 @@ def main() -> None:
         with topology(arguments.data_dir, directory) as running:
             print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
             bench_verdict_served(running.a, running.b, world, arguments.verdicts)
-            bench_recommend_during_retrain(
-                running.a, running.worker, running.url, world, photos, arguments.phase_seconds
-            )
+            with retrain_on_request_only(running, directory) as worker:
+                bench_recommend_during_retrain(
+                    running.a, worker, running.url, world, photos, arguments.phase_seconds
+                )
             print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
