@@ -218,6 +218,15 @@ def _claimable_by(reviewer: str, now: datetime) -> ColumnElement[bool]:
     )
 
 
+def _held_by(reviewer: str, now: datetime) -> ColumnElement[bool]:
+    """Items ``reviewer`` holds under a lease that has not expired at ``now``."""
+    return and_(
+        ReviewItem.status == ReviewStatus.CLAIMED,
+        ReviewItem.claimed_by == reviewer,
+        ReviewItem.lease_expires_at >= now,
+    )
+
+
 @dataclass(frozen=True)
 class QueuePage:
     items: list[ReviewItem]
@@ -257,12 +266,7 @@ def close_item(session: Session, item_id: str, reviewer: str, *, now: datetime) 
     conditional UPDATE on (holder, status, lease); whether it did."""
     result = session.execute(
         update(ReviewItem)
-        .where(
-            ReviewItem.id == item_id,
-            ReviewItem.status == ReviewStatus.CLAIMED,
-            ReviewItem.claimed_by == reviewer,
-            ReviewItem.lease_expires_at >= now,
-        )
+        .where(ReviewItem.id == item_id, _held_by(reviewer, now))
         .values(status=ReviewStatus.DONE, closed_at=now, lease_expires_at=None)
         .execution_options(synchronize_session=False)
     )
@@ -362,12 +366,7 @@ def close_group_items(session: Session, key: str, reviewer: str, *, now: datetim
     return list(
         session.scalars(
             update(ReviewItem)
-            .where(
-                ReviewItem.group_key == key,
-                ReviewItem.status == ReviewStatus.CLAIMED,
-                ReviewItem.claimed_by == reviewer,
-                ReviewItem.lease_expires_at >= now,
-            )
+            .where(ReviewItem.group_key == key, _held_by(reviewer, now))
             .values(status=ReviewStatus.DONE, closed_at=now, lease_expires_at=None)
             .returning(ReviewItem.id)
             .execution_options(synchronize_session=False)

@@ -9,10 +9,7 @@ loops start.
 from __future__ import annotations
 
 import logging
-import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -26,7 +23,7 @@ from flywheel.store.models import RetrainJob, Sample
 from flywheel.store.vocabulary import Split
 from tests import canonical
 from tests.app.service.conftest import Artifact, register, role_keys, running, worker_of
-from tests.app.service.worker_process import ROOT
+from tests.app.service.worker_process import launch_worker
 
 LOADING_WITHIN_S = 60
 """Until the worker's log says it started loading (imports on a busy 2-core machine)."""
@@ -104,20 +101,7 @@ def test_sigterm_while_the_worker_loads_ends_it_before_its_loops_start(
     upgrade(url)
     register(url, model, active=model.version)
     log_path = tmp_path / "worker.log"
-    environment = {
-        **os.environ,
-        "SCANHD_DATABASE_URL": url,
-        "SCANHD_DATA_DIR": str(tmp_path / "data"),
-    }
-    environment.pop("PROMETHEUS_MULTIPROC_DIR", None)
-    with log_path.open("ab") as log:
-        process = subprocess.Popen(
-            [sys.executable, "-m", "app.cli.main", "worker"],
-            cwd=ROOT,
-            env=environment,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-        )
+    process = launch_worker(url, tmp_path / "data", log_path)
     try:
         deadline = time.monotonic() + LOADING_WITHIN_S
         while b'"worker starting"' not in log_path.read_bytes():

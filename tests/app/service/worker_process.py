@@ -18,11 +18,11 @@ START_TIMEOUT_S = 120
 ROOT = Path(__file__).resolve().parents[3]
 
 
-def start_worker(
+def launch_worker(
     url: str, data_dir: Path, log_path: Path, **settings: object
 ) -> subprocess.Popen[bytes]:
-    """A ``scanhd worker`` on ``url`` and ``data_dir`` with ``SCANHD_<NAME>`` settings, once its
-    loops run (its log says so)."""
+    """A ``scanhd worker`` on ``url`` and ``data_dir`` with ``SCANHD_<NAME>`` settings, logging
+    to ``log_path``, just launched."""
     environment = {
         **os.environ,
         "SCANHD_DATABASE_URL": url,
@@ -38,6 +38,14 @@ def start_worker(
             stdout=log,
             stderr=subprocess.STDOUT,
         )
+    return process
+
+
+def start_worker(
+    url: str, data_dir: Path, log_path: Path, **settings: object
+) -> subprocess.Popen[bytes]:
+    """:func:`launch_worker`, returned once the worker's loops run (its log says so)."""
+    process = launch_worker(url, data_dir, log_path, **settings)
     deadline = time.monotonic() + START_TIMEOUT_S
     while b'"worker running"' not in log_path.read_bytes().split(b"worker stopped")[-1]:
         assert process.poll() is None, log_path.read_text(encoding="utf-8")
