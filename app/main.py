@@ -7,6 +7,7 @@ from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from typing import Any
 
+from anyio import CapacityLimiter
 from fastapi import Depends, FastAPI
 from fastapi.concurrency import run_in_threadpool
 from starlette.types import ASGIApp
@@ -43,7 +44,7 @@ they report what was used and how the scan came out to `/v1/feedback`. Every rou
 health checks needs an API key in the `X-API-Key` header."""
 
 
-def build_state(settings: Settings) -> ServiceState:
+def build_state(settings: Settings, answer_slots: CapacityLimiter) -> ServiceState:
     """Connect, check the schema, load the encoder, the active model and the checks' reference
     (each if any)."""
     base = build_process_state(settings)
@@ -72,6 +73,7 @@ def build_state(settings: Settings) -> ServiceState:
         checker,
         KnowledgeRefiner(base.profile),
         base.outage,
+        answer_slots,
     )
 
 
@@ -104,7 +106,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # several requests (or other processes) wanted the same cores.
         blas = threadpool_limits(limits=1, user_api="blas")
         return_large_blocks()  # a large photo's memory is given back once it is freed
-        state = await run_in_threadpool(build_state, settings)
+        answer_slots = CapacityLimiter(settings.answer_threads)  # made on the event loop it serves
+        state = await run_in_threadpool(build_state, settings, answer_slots)
         app.state.scanhd = state
         # What scanhd worker promotes and fits reaches this worker through the database.
         state.registry.follow(settings.model_poll_seconds, state.checker.sync)

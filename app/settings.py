@@ -108,6 +108,11 @@ class Settings(BaseSettings):
     free core, under the 250 ms a cell can afford, and does not refuse the 4 requests per worker
     of 8 steady clients."""
 
+    answer_threads: int = Field(1, ge=1, le=64)
+    """Recommendations one worker computes at once; the others wait their turn, first come first
+    served. An answer is CPU work, and a worker has about one core: threads beyond it share the
+    interpreter lock, which makes every answer slower and the slowest much slower."""
+
     model_poll_seconds: float = Field(0.5, gt=0, le=5)
     """How often each worker checks which model version is active."""
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from anyio import CapacityLimiter
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -32,3 +33,5 @@ class ServiceState:
     """Checks feedback and revisions against the reference ``scanhd worker`` stored."""
     refiner: Refiner
     outage: OutageLog
+    answer_slots: CapacityLimiter
+    """Threads that may compute a recommendation at once (``answer_threads``)."""

@@ -24,6 +24,7 @@ import httpx
 BOUNDARY = "scanhd-bench-boundary"
 CONTENT_TYPE = f"multipart/form-data; boundary={BOUNDARY}"
 REQUEST_TIMEOUT_S = 30.0
+ONE_CONNECTION = httpx.Limits(max_connections=1, max_keepalive_connections=1)
 
 
 @dataclass(frozen=True)
@@ -80,16 +81,15 @@ async def run(plan: Plan) -> Outcome:
     photos = [(Path(path).read_bytes(), instruction) for path, instruction in plan.pairs]
     outcome = Outcome()
     numbers = itertools.count()
-    limits = httpx.Limits(
-        max_connections=plan.concurrency, max_keepalive_connections=plan.concurrency
-    )
     headers = {"X-API-Key": plan.key, "Content-Type": CONTENT_TYPE}
-    async with httpx.AsyncClient(
-        base_url=plan.url, limits=limits, timeout=REQUEST_TIMEOUT_S
-    ) as client:
-        deadline = time.perf_counter() + plan.seconds
+    deadline = time.perf_counter() + plan.seconds
 
-        async def connection() -> None:
+    async def connection() -> None:
+        # A client per connection: one pool shared by 32 connections cost the client 3 ms of
+        # CPU per request and set the tail it measured (p99 430 ms against a bare endpoint).
+        async with httpx.AsyncClient(
+            base_url=plan.url, limits=ONE_CONNECTION, timeout=REQUEST_TIMEOUT_S
+        ) as client:
             while time.perf_counter() < deadline:
                 number = next(numbers)
                 photo, instruction = photos[number % len(photos)]
@@ -111,10 +111,10 @@ async def run(plan: Plan) -> Outcome:
                     outcome.flagged.append(bool(response.json().get("review_recommended")))
                     _add_stages(outcome.stages_ms, response.headers.get("server-timing", ""))
 
-        cpu, wall = time.process_time(), time.perf_counter()
-        await asyncio.gather(*(connection() for _ in range(plan.concurrency)))
-        outcome.wall_s = time.perf_counter() - wall
-        outcome.client_cpu_s = time.process_time() - cpu
+    cpu, wall = time.process_time(), time.perf_counter()
+    await asyncio.gather(*(connection() for _ in range(plan.concurrency)))
+    outcome.wall_s = time.perf_counter() - wall
+    outcome.client_cpu_s = time.process_time() - cpu
     return outcome
 
 

@@ -6,8 +6,8 @@ import base64
 import binascii
 from typing import Any
 
+from anyio import to_thread
 from fastapi import APIRouter, Request
-from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import ValidationError
@@ -76,7 +76,9 @@ async def recommend(request: Request, caller: CellCaller, state: StateDep) -> JS
     decode, encode, inference and storage.
     """
     payload = await _read_request(request)
-    answer = await run_in_threadpool(state.recommending.recommend, payload, caller)
+    answer = await to_thread.run_sync(
+        state.recommending.recommend, payload, caller, limiter=state.answer_slots
+    )
     if not answer.replayed:
         RECOMMENDATIONS.labels(answer.record.model_version).inc()
     headers = {"Server-Timing": answer.timings.header()} if answer.timings.stages else {}
