@@ -63,6 +63,7 @@ class Phase:
     seconds: list[float]
     statuses: list[int]
     flagged: list[bool]
+    answered_seconds: list[float]
     retry_after: int
     stages_ms: dict[str, float]
 
@@ -83,6 +84,15 @@ class Phase:
     def failures(self) -> Counter[int]:
         """Answers that are neither a recommendation nor a shed request, by status."""
         return Counter(status for status in self.statuses if status not in (200, 503))
+
+    def flagged_extra_ms(self) -> float:
+        """Median latency of the answers flagged for review less that of the others."""
+        by_flag: dict[bool, list[float]] = {True: [], False: []}
+        for flagged, seconds in zip(self.flagged, self.answered_seconds, strict=True):
+            by_flag[flagged].append(seconds)
+        if not by_flag[True] or not by_flag[False]:
+            return 0.0
+        return percentiles_ms(by_flag[True], [50])[0] - percentiles_ms(by_flag[False], [50])[0]
 
     def accepted_ms(self, *quantiles: float) -> list[float]:
         accepted = [
@@ -241,6 +251,13 @@ def report(phases: dict[str, dict[int, Phase]], workers: int) -> None:
         row(f"{name}: failed requests", sum(failures.values()), "requests", at_most(0), note)
         flagged = 100 * sum(service.flagged) / max(1, len(service.flagged))
         row(f"{name}: answers flagged for review", flagged, "%")
+        row(
+            f"{name}: a flagged answer's extra latency (p50 less unflagged p50)",
+            service.flagged_extra_ms(),
+            "ms",
+            at_most(1) if concurrency == 1 else None,
+            note="review checks run in scanhd worker, off the request",
+        )
         row(
             f"{name}: server CPU per answer",
             1e3 * service.server_cpu_s / max(1, service.answered),

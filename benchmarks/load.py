@@ -49,6 +49,8 @@ class Outcome:
     """HTTP status of each request (0: no answer)."""
     flagged: list[bool] = field(default_factory=list)
     """Per answered (200) request: whether it was ``review_recommended``."""
+    answered_seconds: list[float] = field(default_factory=list)
+    """Per answered (200) request, in the order of :attr:`flagged`: its latency."""
     retry_after: int = 0
     """503 answers that carried ``Retry-After``."""
     stages_ms: dict[str, float] = field(default_factory=dict)
@@ -101,7 +103,8 @@ async def run(plan: Plan) -> Outcome:
                     outcome.seconds.append(time.perf_counter() - started)
                     outcome.statuses.append(0)
                     continue
-                outcome.seconds.append(time.perf_counter() - started)
+                seconds = time.perf_counter() - started
+                outcome.seconds.append(seconds)
                 outcome.statuses.append(response.status_code)
                 if response.status_code == 503 and "retry-after" in response.headers:
                     outcome.retry_after += 1
@@ -109,6 +112,7 @@ async def run(plan: Plan) -> Outcome:
                     await asyncio.sleep(float(response.headers["retry-after"]))
                 if response.status_code == 200:
                     outcome.flagged.append(bool(response.json().get("review_recommended")))
+                    outcome.answered_seconds.append(seconds)
                     _add_stages(outcome.stages_ms, response.headers.get("server-timing", ""))
 
     cpu, wall = time.process_time(), time.perf_counter()
