@@ -103,10 +103,10 @@ class Settings(BaseSettings):
     max_inflight: int = Field(8, ge=1, le=10_000)
     """Requests one worker answers at once; beyond them it answers 503 with ``Retry-After`` at
     once instead of queueing (health checks and metrics are never refused). A worker has one
-    core's worth of work, so requests admitted beyond a few only wait behind each other: at about
-    20 ms of CPU per answer (``make bench``), 8 keeps an accepted request's wait near 160 ms on a
-    free core, under the 250 ms a cell can afford, and does not refuse the 4 requests per worker
-    of 8 steady clients."""
+    core's worth of work, so requests admitted beyond a few only wait behind each other: answered
+    one at a time (``answer_threads``) at about 12 ms of CPU each, 8 kept the p99 of accepted
+    requests at 183 ms at concurrency 32 (``make bench``), under the 250 ms a cell can afford,
+    and does not refuse the 4 requests per worker of 8 steady clients."""
 
     answer_threads: int = Field(1, ge=1, le=64)
     """Recommendations one worker computes at once; the others wait their turn, first come first

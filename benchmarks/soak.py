@@ -4,9 +4,9 @@
 SQLite at concurrency 8 with recommends, feedback on every tenth answer
 (:mod:`benchmarks.traffic`) and a retrain requested every 5 minutes through the API (the
 automatic trigger is off, so the retrains are these). Printed beside their targets: resident
-memory of each worker after a warm-up, at the end (flat within 10%) and over the second half, the
-requests that failed
-(none), the retrains and how they ended, and every stored row accounted for
+memory of each worker after a warm-up (until every worker holds the checks' first reference), at
+the end (flat within 10%) and over the second half, the requests that failed (none), the
+retrains and how they ended, and every stored row accounted for
 (:mod:`benchmarks.accounting`): what the load was told was stored against what the database holds.
 The memory series sampled every 5 s goes to ``--out`` (``memory.csv``, ``memory.png``:
 :mod:`benchmarks.memory_series`).
@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import re
 import tempfile
 import time
 from collections import Counter
@@ -45,7 +46,10 @@ CONCURRENCY = 8
 FEEDBACK_EVERY = 10
 """Feedback on one answer in ten."""
 WARM_UP_S = 30.0
-"""Load before the first memory reading: every worker has loaded all it loads lazily."""
+"""Load before the first memory reading, and at least until every worker has loaded the checks'
+first reference, so that the reading is taken once each holds all it loads after its start."""
+REFERENCE_WAIT_S = 300.0
+REFERENCE_IN_USE = re.compile(r"consistency reference \d+ in use")
 SAMPLE_EVERY_S = 5.0
 
 
@@ -67,6 +71,7 @@ def soak(
 
     warm = cell_traffic().start()
     time.sleep(WARM_UP_S)
+    warm_up_s = WARM_UP_S + wait_for_references(server)
     warm_answers = warm.stop()
     before = {pid: rss_bytes(pid) for pid in server.worker_pids()}
     series = MemorySeries()
@@ -94,9 +99,21 @@ def soak(
         for job in jobs
         if job["promoted"] and job["finished_at"]
     )
-    report(server, [*warm_answers, *answers], answers, wall_s, retrains, jobs, series)
+    report(server, [*warm_answers, *answers], answers, wall_s, retrains, jobs, series, warm_up_s)
     table, plot = series.write(out_dir)
     print(f"memory series: {table}, {plot}")
+
+
+def wait_for_references(server: Server) -> float:
+    """Seconds until every web worker has logged a consistency reference in use: ``scanhd
+    worker`` fits the first one after its start (about 60 MB, loaded by each worker, some 50 s
+    after the start under this load)."""
+    started = time.monotonic()
+    while len(REFERENCE_IN_USE.findall(server.log_path.read_text(errors="replace"))) < WORKERS:
+        if time.monotonic() - started > REFERENCE_WAIT_S:
+            raise RuntimeError(f"no consistency reference in use after {REFERENCE_WAIT_S:.0f} s")
+        time.sleep(1.0)
+    return time.monotonic() - started
 
 
 def report(
@@ -107,6 +124,7 @@ def report(
     retrains: Counter[int],
     jobs: list[dict[str, object]],
     series: MemorySeries,
+    warm_up_s: float,
 ) -> None:
     recommends = [answer for answer in soaked if answer.kind == "recommend"]
     minutes = wall_s / 60
@@ -114,6 +132,8 @@ def report(
         f"soak: {minutes:.1f} min at concurrency {CONCURRENCY}, {WORKERS} workers, SQLite, "
         f"feedback on 1 answer in {FEEDBACK_EVERY}"
     )
+    note = "until every worker held the checks' reference"
+    row("warm-up before the first memory reading", warm_up_s, "s", note=note)
     row("requests (recommend and feedback)", len(soaked), "requests")
     row("recommend throughput", sum(a.ok for a in recommends) / wall_s, "req/s")
     p50, p99 = percentiles_ms([a.seconds for a in recommends if a.ok] or [0.0], (50, 99))
