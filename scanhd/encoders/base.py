@@ -15,14 +15,6 @@ from PIL import Image
 
 from scanhd.arrays import FloatArray
 
-DECODE_MARGIN = 4
-"""Photos are decoded to at least this many times an encoder's input size each way.
-
-The photos the models are trained on (640x480, four times the photometric grid) then decode
-exactly as at full size, so their cached embeddings and the trained models stay valid, while a
-40 MP photo still decodes at an eighth of its size.
-"""
-
 
 @runtime_checkable
 class Encoder(Protocol):
@@ -51,8 +43,9 @@ class Encoder(Protocol):
     def decode_size(self) -> tuple[int, int]:
         """The smallest upright ``(width, height)`` a photo is decoded to for this encoder.
 
-        Its input size times :data:`DECODE_MARGIN`; larger photos are reduced while they are
-        decoded (``min_size`` of :func:`scanhd.images.decode_image`).
+        Its input size: larger photos are reduced while they are decoded, to no less than it
+        (``min_size`` of :func:`scanhd.images.decode_image`), so the encoder's own resize
+        starts from at most twice its input.
         """
         ...
 

@@ -30,7 +30,7 @@ from PIL import Image
 from tqdm import tqdm
 
 from scanhd.arrays import FloatArray
-from scanhd.encoders.base import DECODE_MARGIN, Encoder
+from scanhd.encoders.base import Encoder
 from scanhd.encoders.relighting import RELIGHTING_VERSION, relit_variant
 from scanhd.errors import ImageError
 from scanhd.images import decode_image, read_image_bytes
@@ -91,10 +91,10 @@ class EmbeddingCache:
         ``count`` generic room-light changes of ``strength``
         (:func:`~scanhd.encoders.relighting.relit_variant`).
 
-        A photo is relit at the encoder's input size (its ``decode_size`` over
-        :data:`~scanhd.encoders.base.DECODE_MARGIN`), where decoding has already averaged the
-        sensor's pixels. Each variant is cached under the photo's content, its index and the
-        strength, so a larger ``count`` computes only the variants that are new.
+        A photo is relit as it is decoded for the encoder (at its ``decode_size``), where
+        decoding has already averaged the sensor's pixels. Each variant is cached under the
+        photo's content, its index and the strength, so a larger ``count`` computes only the
+        variants that are new.
         """
         digests = [hashlib.sha256(read_image_bytes(Path(path))).digest() for path in paths]
         sources = dict(zip(digests, (Path(path) for path in paths), strict=True))
@@ -120,8 +120,6 @@ class EmbeddingCache:
         """:meth:`embed_relit_images` of photos named by the sha256 ``digests`` of their bytes,
         wherever they are kept: ``decode`` gives a digest's photo decoded to at least the
         encoder's ``decode_size``, and is called only for photos with a variant not cached."""
-        width, height = self.encoder.decode_size
-        input_size = (width // DECODE_MARGIN, height // DECODE_MARGIN)
         variants = [
             digest + index.to_bytes(2, "big") for digest in digests for index in range(count)
         ]
@@ -132,9 +130,7 @@ class EmbeddingCache:
             for variant in batch:
                 digest, index = variant[:32], int.from_bytes(variant[32:], "big")
                 if decoded is None or decoded[0] != digest:  # a photo's variants come together
-                    image = decode(digest)
-                    factor = min(image.width // input_size[0], image.height // input_size[1])
-                    decoded = (digest, image.reduce(factor) if factor > 1 else image)
+                    decoded = (digest, decode(digest))
                 relit.append(relit_variant(decoded[1], digest, index, strength))
             return self.encoder.encode_images(relit)
 

@@ -22,7 +22,6 @@ import numpy as np
 from PIL import Image
 
 from scanhd.arrays import FloatArray
-from scanhd.encoders.base import DECODE_MARGIN
 from scanhd.encoders.hashing import file_sha256
 from scanhd.encoders.offline import require_offline
 from scanhd.encoders.threads import FairLock, torch_threads
@@ -95,17 +94,20 @@ class ClipEncoder:
 
     @property
     def decode_size(self) -> tuple[int, int]:
-        """The vision tower's input side times the decode margin, for both sides: the
-        preprocessing resizes the shorter side to the input side, then crops the centre."""
+        """The vision tower's input side, for both sides: the preprocessing resizes the shorter
+        side to it, then crops the centre."""
         size = self._config["vision_cfg"].get("image_size", 224)
-        side = DECODE_MARGIN * int(max(size) if isinstance(size, list | tuple) else size)
+        side = int(max(size) if isinstance(size, list | tuple) else size)
         return (side, side)
 
     def fingerprint(self) -> str:
-        """``clip:<architecture>:<config sha256 prefix>:<checkpoint sha256>``."""
+        """``clip:<architecture>:<config sha256 prefix>:<checkpoint sha256>:decoded-<side>``: the
+        size photos are decoded to is part of it, since the preprocessing starts from there."""
         config = json.dumps(self._config, sort_keys=True).encode()
         config_digest = hashlib.sha256(config).hexdigest()[:16]
-        return f"clip:{self.architecture}:{config_digest}:{file_sha256(self.checkpoint_path)}"
+        checkpoint = file_sha256(self.checkpoint_path)
+        decoded = f"decoded-{self.decode_size[0]}"
+        return f"clip:{self.architecture}:{config_digest}:{checkpoint}:{decoded}"
 
     def load(self) -> None:
         """Load the model now instead of on first use; idempotent and thread-safe."""

@@ -15,7 +15,6 @@ import numpy as np
 from PIL import Image
 
 from scanhd.arrays import FloatArray
-from scanhd.encoders.base import DECODE_MARGIN
 from scanhd.encoders.lexical import DEFAULT_LEXICAL_DIM, LEXICAL_VERSION, lexical_features
 from scanhd.encoders.photometric import HEIGHT as DESCRIPTOR_HEIGHT
 from scanhd.encoders.photometric import WIDTH as DESCRIPTOR_WIDTH
@@ -71,12 +70,16 @@ class LiteEncoder:
 
     @property
     def decode_size(self) -> tuple[int, int]:
-        """The photometric descriptor's 160x120 grid times the decode margin."""
-        return (DECODE_MARGIN * DESCRIPTOR_WIDTH, DECODE_MARGIN * DESCRIPTOR_HEIGHT)
+        """The photometric descriptor's 160x120 grid: a 640x480 JPEG comes out of its decoder at
+        that size (scaled by a quarter as it is decoded)."""
+        return (DESCRIPTOR_WIDTH, DESCRIPTOR_HEIGHT)
 
     def fingerprint(self) -> str:
         lexical = f":{LEXICAL_VERSION}-{self.lexical_dim}" if self.lexical_dim else ""
-        return f"lite:{self.descriptor.version}:{self.text.fingerprint()}{lexical}"
+        # The decode size is part of it: the descriptor reads what decoding at that size gives.
+        width, height = self.decode_size
+        photo = f"{self.descriptor.version}:decoded-{width}x{height}"
+        return f"lite:{photo}:{self.text.fingerprint()}{lexical}"
 
     def load(self) -> None:
         """Load the text model now rather than on the first instruction."""

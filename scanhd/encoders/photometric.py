@@ -69,8 +69,9 @@ Feature blocks, in order (see :data:`FEATURE_NAMES`), each with the reason it is
     metal parts.
 11. ``shape``: foreground area fraction and whether the central window stood in for it.
 
-Photos are downscaled to 160x120 first (averaging every source pixel, which also averages
-sensor noise), which keeps one descriptor to a few milliseconds.
+Photos are read at 160x120 (a JPEG decoded at that size, anything larger reduced to it, every
+source pixel averaged in, which also averages sensor noise), which keeps one descriptor to a few
+milliseconds.
 """
 
 from __future__ import annotations

@@ -163,11 +163,12 @@ def test_lite_encoder_fulfils_the_encoder_protocol(minilm: MiniLMTextEncoder) ->
     assert LiteEncoder(lexical_dim=0).text_dim == MINILM_DIM
 
 
-def test_lite_fingerprint_combines_descriptor_version_and_text_model(
+def test_lite_fingerprint_combines_descriptor_version_decode_size_and_text_model(
     minilm: MiniLMTextEncoder,
 ) -> None:
     fingerprint = LiteEncoder().fingerprint()
-    assert fingerprint == f"lite:{VERSION}:{minilm.fingerprint()}:{LEXICAL_VERSION}-2048"
+    photo = f"{VERSION}:decoded-160x120"
+    assert fingerprint == f"lite:{photo}:{minilm.fingerprint()}:{LEXICAL_VERSION}-2048"
     assert fingerprint == build_encoder("lite").fingerprint()
 
 

@@ -171,7 +171,8 @@ def test_a_large_photo_is_decoded_reduced_to_what_is_needed(fmt: str, tolerance:
     assert width >= 700 and height >= 480 and min(width / 700, height / 480) < 2
 
 
-def test_photos_of_the_training_size_decode_exactly_as_at_full_size() -> None:
+def test_photos_of_the_training_size_decode_at_the_photometric_grid() -> None:
     data = saved(scene((640, 480)), "JPEG")
-    decode_size = LiteEncoder().decode_size
-    assert (pixels(decode_image(data, min_size=decode_size)) == pixels(decode_image(data))).all()
+    image = decode_image(data, min_size=LiteEncoder().decode_size)
+    assert image.size == (160, 120)
+    assert np.abs(pixels(image) - pixels(decode_image(data).reduce(4))).mean() <= 2
