@@ -101,13 +101,12 @@ class ClipEncoder:
         return (side, side)
 
     def fingerprint(self) -> str:
-        """``clip:<architecture>:<config sha256 prefix>:<checkpoint sha256>:decoded-<side>``: the
-        size photos are decoded to is part of it, since the preprocessing starts from there."""
+        """``clip:<architecture>:<config sha256 prefix>:<checkpoint sha256>@<side>``: the size
+        photos are decoded to is part of it, since the preprocessing starts from there."""
         config = json.dumps(self._config, sort_keys=True).encode()
         config_digest = hashlib.sha256(config).hexdigest()[:16]
         checkpoint = file_sha256(self.checkpoint_path)
-        decoded = f"decoded-{self.decode_size[0]}"
-        return f"clip:{self.architecture}:{config_digest}:{checkpoint}:{decoded}"
+        return f"clip:{self.architecture}:{config_digest}:{checkpoint}@{self.decode_size[0]}"
 
     def load(self) -> None:
         """Load the model now instead of on first use; idempotent and thread-safe."""

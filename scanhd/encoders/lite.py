@@ -78,7 +78,7 @@ class LiteEncoder:
         lexical = f":{LEXICAL_VERSION}-{self.lexical_dim}" if self.lexical_dim else ""
         # The decode size is part of it: the descriptor reads what decoding at that size gives.
         width, height = self.decode_size
-        photo = f"{self.descriptor.version}:decoded-{width}x{height}"
+        photo = f"{self.descriptor.version}@{width}x{height}"
         return f"lite:{photo}:{self.text.fingerprint()}{lexical}"
 
     def load(self) -> None:

@@ -95,7 +95,7 @@ def test_fingerprint_names_architecture_andsave_tiny_clip_weights(
     fingerprint = encoder.fingerprint()
     assert fingerprint.startswith("clip:scanhd-test-tiny-vit:")
     assert fingerprint == ClipEncoder(str(files["config"]), files["weights"]).fingerprint()
-    assert fingerprint.endswith(f":decoded-{encoder.decode_size[0]}")  # decoding is part of it
+    assert fingerprint.endswith(f"@{encoder.decode_size[0]}")  # the decode size is part of it
     other = ClipEncoder(str(files["config"]), files["other_weights"])
     assert other.fingerprint() != fingerprint
     assert other.fingerprint().split(":")[:3] == fingerprint.split(":")[:3]

@@ -167,7 +167,7 @@ def test_lite_fingerprint_combines_descriptor_version_decode_size_and_text_model
     minilm: MiniLMTextEncoder,
 ) -> None:
     fingerprint = LiteEncoder().fingerprint()
-    photo = f"{VERSION}:decoded-160x120"
+    photo = f"{VERSION}@160x120"
     assert fingerprint == f"lite:{photo}:{minilm.fingerprint()}:{LEXICAL_VERSION}-2048"
     assert fingerprint == build_encoder("lite").fingerprint()
 

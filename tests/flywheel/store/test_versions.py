@@ -1,4 +1,5 @@
 import hashlib
+import json
 
 import pytest
 from sqlalchemy.orm import Session, sessionmaker
@@ -7,7 +8,10 @@ from flywheel.errors import ConflictError, NotFoundError
 from flywheel.store import versions
 from flywheel.store.database import transaction
 from flywheel.store.models import ActiveModel
+from scanhd.encoders import ClipEncoder
+from scanhd.encoders.lite import LiteEncoder
 from tests.flywheel.store.conftest import manifest
+from tests.tiny_clip import save_tiny_clip_weights, tiny_clip_config
 
 
 def test_a_version_keeps_its_artifact_and_lineage(sessions: sessionmaker[Session]) -> None:
@@ -65,3 +69,28 @@ def test_unknown_versions_are_not_found(sessions: sessionmaker[Session]) -> None
         assert versions.active_version(session) == "v1"
         with pytest.raises(NotFoundError):
             versions.get_version(session, "nope")
+
+
+@pytest.fixture(scope="module")
+def fingerprints(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+    """Each encoder's fingerprint; the CLIP one under an architecture name as long as open_clip's
+    longest (ViT-H-14-378-quickgelu, 22 characters)."""
+    folder = tmp_path_factory.mktemp("clip")
+    config = folder / "plant-vit-h-14-378-quickgelu.json"
+    config.write_text(json.dumps(tiny_clip_config()))
+    weights = save_tiny_clip_weights(config, folder / "weights.pt", seed=0)
+    return {
+        "lite": LiteEncoder().fingerprint(),
+        "clip": ClipEncoder(str(config), weights).fingerprint(),
+    }
+
+
+def test_a_version_keeps_the_whole_fingerprint_of_either_encoder(
+    sessions: sessionmaker[Session], fingerprints: dict[str, str]
+) -> None:
+    with transaction(sessions) as session:
+        for name, fingerprint in fingerprints.items():
+            versions.add_version(session, b"artifact", manifest(name, fingerprint=fingerprint))
+    with sessions() as session:
+        for name, fingerprint in fingerprints.items():
+            assert versions.get_version(session, name).encoder_fingerprint == fingerprint
