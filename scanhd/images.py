@@ -44,7 +44,7 @@ def decode_image(
     the header before any pixel is decoded, so a decompression bomb costs nothing. The EXIF
     orientation is applied. Palette, grey, alpha, CMYK and other 8-bit modes are converted to
     RGB; 16-bit and 32-bit integer and float samples are scaled to 8 bits (see
-    :func:`_to_8_bit`), never clipped.
+    :func:`_8_bit_scale`), never clipped.
 
     ``min_size`` is the smallest upright ``(width, height)`` the caller needs (an encoder's
     ``decode_size``): a larger photo is reduced while it is decoded, by the largest integer
@@ -118,17 +118,24 @@ def _decode(image: Image.Image, min_size: tuple[int, int] | None) -> Image.Image
         image = image.convert("I")
     elif image.mode not in ("RGB", "L", "I", "F"):
         image = image.convert("RGB")
+    # The scale to 8 bits comes from the whole photo: averaging lowers its maximum, which would
+    # otherwise read as fewer bits and brighten the photo.
+    scale = _8_bit_scale(image) if image.mode in ("I", "F") else None
     if min_size is not None:
         factor = min(image.width // min_size[0], image.height // min_size[1])
         if factor > 1:
             image = image.reduce(factor)
-    if image.mode in ("I", "F"):
-        image = _to_8_bit(image)
+    if scale is not None:
+        offset, to_8_bit = scale
+        # Converting to L truncates; the half rounds, as averaging 8-bit pixels does.
+        image = image.convert("F").point(lambda value: (value - offset) * to_8_bit + 0.5)
+        image = image.convert("L")
     return image if image.mode == "RGB" else image.convert("RGB")
 
 
-def _to_8_bit(image: Image.Image) -> Image.Image:
-    """A 32-bit integer or float image -> ``L``, scaled by its bit depth or its real range.
+def _8_bit_scale(image: Image.Image) -> tuple[float, float]:
+    """``(offset, factor)`` taking a 32-bit integer or float image to 8 bits: by its bit depth
+    or its real range.
 
     Non-negative integers are divided by the full scale of the fewest bits (8 or more) that
     hold their maximum, so a 16-bit ramp keeps its ramp, a 12-bit sensor's white is 255 and
@@ -144,8 +151,7 @@ def _to_8_bit(image: Image.Image) -> Image.Image:
         offset, full_scale = 0.0, 1.0
     else:
         offset, full_scale = low, high - low or 1.0
-    scale = 255.0 / full_scale
-    return image.convert("F").point(lambda value: (value - offset) * scale).convert("L")
+    return offset, 255.0 / full_scale
 
 
 def read_image(

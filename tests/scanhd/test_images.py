@@ -98,6 +98,18 @@ def test_high_bit_depth_ramps_keep_their_ramp(mode: str, fmt: str, samples: np.n
     assert np.abs(grey - np.arange(256)).max() <= 1
 
 
+def test_a_16_bit_photo_reduced_while_decoded_reads_as_its_8_bit_twin() -> None:
+    # One bright pixel uses the top bit; no average of four by four pixels reaches it.
+    grey = np.asarray(scene((640, 480)).convert("L")) // 3
+    grey[200, 300] = 200
+    assert grey.reshape(120, 4, 160, 4).mean(axis=(1, 3)).max() < 128
+    sixteen_bit = saved(Image.fromarray(grey.astype(np.uint16) * 257), "PNG")
+    twin = saved(Image.fromarray(grey.astype(np.uint8)), "PNG")
+    image = decode_image(sixteen_bit, min_size=(160, 120))
+    assert image.size == (160, 120)
+    assert (pixels(image) == pixels(decode_image(twin, min_size=(160, 120)))).all()
+
+
 @pytest.mark.parametrize("orientation", [2, 3, 4, 5, 6, 7, 8])
 def test_a_photo_with_an_exif_orientation_is_read_upright(orientation: int) -> None:
     upright = scene()
