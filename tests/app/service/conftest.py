@@ -207,13 +207,19 @@ def service(backend: str, tmp_path: Path, model: Artifact) -> Iterator[Service]:
         yield started
 
 
+@contextmanager
+def running_on_sqlite(root: Path, model: Artifact, **settings: Any) -> Iterator[Service]:
+    """The app on a new SQLite file under ``root`` with ``model`` active and these settings."""
+    url = sqlite_url(root / "scanhd.db")
+    upgrade(url)
+    register(url, model, active=model.version)
+    with running(url, root / "data", role_keys(url), **settings) as started:
+        yield started
+
+
 @pytest.fixture(scope="module")
 def sqlite_service(tmp_path_factory: pytest.TempPathFactory, model: Artifact) -> Iterator[Service]:
     """One service on SQLite for a module whose tests involve the database in no way of their
     own (headers, the docs page)."""
-    root = tmp_path_factory.mktemp("service")
-    url = sqlite_url(root / "scanhd.db")
-    upgrade(url)
-    register(url, model, active=model.version)
-    with running(url, root / "data", role_keys(url)) as started:
+    with running_on_sqlite(tmp_path_factory.mktemp("service"), model) as started:
         yield started

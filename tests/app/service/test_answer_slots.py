@@ -11,9 +11,8 @@ from typing import Any
 
 import pytest
 
-from flywheel.store.database import sqlite_url, upgrade
 from flywheel.store.models import RecommendationRecord
-from tests.app.service.conftest import Artifact, Service, register, role_keys, running
+from tests.app.service.conftest import Artifact, Service, running_on_sqlite
 
 SLOTS = 2
 REQUESTS = 5
@@ -22,13 +21,8 @@ WAIT_S = 30
 
 @pytest.fixture
 def slotted(tmp_path: Path, model: Artifact) -> Iterator[Service]:
-    url = sqlite_url(tmp_path / "scanhd.db")
-    upgrade(url)
-    register(url, model, active=model.version)
     # Room for every request, so none is shed and only the answer slots hold them back.
-    with running(
-        url, tmp_path / "data", role_keys(url), answer_threads=SLOTS, max_inflight=REQUESTS
-    ) as started:
+    with running_on_sqlite(tmp_path, model, answer_threads=SLOTS, max_inflight=REQUESTS) as started:
         yield started
 
 

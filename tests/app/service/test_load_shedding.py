@@ -9,9 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from flywheel.store.database import sqlite_url, upgrade
 from flywheel.store.models import RecommendationRecord
-from tests.app.service.conftest import Artifact, Service, register, role_keys, running
+from tests.app.service.conftest import Artifact, Service, running_on_sqlite
 from tests.app.service.errors import assert_error
 
 LIMIT = 2
@@ -20,10 +19,7 @@ WAIT_S = 30
 
 @pytest.fixture
 def limited(tmp_path: Path, model: Artifact) -> Iterator[Service]:
-    url = sqlite_url(tmp_path / "scanhd.db")
-    upgrade(url)
-    register(url, model, active=model.version)
-    with running(url, tmp_path / "data", role_keys(url), max_inflight=LIMIT) as started:
+    with running_on_sqlite(tmp_path, model, max_inflight=LIMIT) as started:
         yield started
 
 
