@@ -38,6 +38,9 @@ LONG_POLL_S = 120.0
 WOKEN_WITHIN_S = 20.0
 ALWAYS_PROMOTED = {"retrain_tolerance_points": 100}
 """A candidate's held-out answers may drop by anything: the tests need a promotion to follow."""
+NO_AUTOMATIC_RETRAIN = {"retrain_after_samples": 0}
+"""A worker that queues no retrain of its own: the samples a test adds would otherwise have it
+queue one on its first poll, racing the test's request (409 when the worker is first)."""
 
 
 def wait_for(service: Service, job: dict[str, Any], within_s: float = 120) -> dict[str, Any]:
@@ -137,7 +140,13 @@ def test_scanhd_worker_runs_a_queued_retrain_and_the_web_serves_its_model(
     data_dir = tmp_path / "data"
     with running(backend, data_dir, role_keys(backend), model_poll_seconds=0.2) as service:
         add_canonical_samples(service, photo)
-        with working(backend, data_dir, tmp_path / "worker.log", **ALWAYS_PROMOTED):
+        with working(
+            backend,
+            data_dir,
+            tmp_path / "worker.log",
+            **ALWAYS_PROMOTED,
+            **NO_AUTOMATIC_RETRAIN,
+        ):
             started = post_retrain(service)
             assert started.status_code == 202, started.text
             job = wait_for(service, started.json())
