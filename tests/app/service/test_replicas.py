@@ -25,7 +25,7 @@ from scanhd.profile import SensorProfile
 from tests import canonical
 from tests.app.service.conftest import Artifact, register, role_keys
 from tests.app.service.server_process import serving
-from tests.app.service.worker_process import start_worker
+from tests.app.service.worker_process import NO_AUTOMATIC_RETRAIN, start_worker
 from tests.postgres import PostgresServer
 from tests.processes import stop
 
@@ -229,7 +229,9 @@ def test_a_worker_killed_mid_retrain_leaves_both_replicas_serving_and_the_next_r
     cells = Cells([a, b], world_photos[2].read_bytes())
     traffic = threading.Thread(target=cells.run, name="cells", daemon=True)
     traffic.start()
-    doomed = start_worker(database, tmp_path / "doomed", tmp_path / "doomed.log", **FLYWHEEL)
+    doomed = start_worker(
+        database, tmp_path / "doomed", tmp_path / "doomed.log", **FLYWHEEL, **NO_AUTOMATIC_RETRAIN
+    )
     successor = None
     try:
         queued = a.client.post(
@@ -244,7 +246,9 @@ def test_a_worker_killed_mid_retrain_leaves_both_replicas_serving_and_the_next_r
         time.sleep(TAKEOVER_S)
         assert (a.model_version(), b.model_version()) == (active, active)
 
-        successor = start_worker(database, tmp_path / "next", tmp_path / "next.log", **FLYWHEEL)
+        successor = start_worker(
+            database, tmp_path / "next", tmp_path / "next.log", **FLYWHEEL, **NO_AUTOMATIC_RETRAIN
+        )
         wait_until(
             lambda: job(a, job_id)["report"].get("retried_by") is not None,
             60,

@@ -28,7 +28,7 @@ from tests.app.service.conftest import (
     running,
     worker_beside,
 )
-from tests.app.service.worker_process import ROOT, start_worker, working
+from tests.app.service.worker_process import NO_AUTOMATIC_RETRAIN, ROOT, start_worker, working
 from tests.postgres import PostgresServer
 from tests.processes import stop
 
@@ -38,9 +38,6 @@ LONG_POLL_S = 120.0
 WOKEN_WITHIN_S = 20.0
 ALWAYS_PROMOTED = {"retrain_tolerance_points": 100}
 """A candidate's held-out answers may drop by anything: the tests need a promotion to follow."""
-NO_AUTOMATIC_RETRAIN = {"retrain_after_samples": 0}
-"""A worker that queues no retrain of its own: the samples a test adds would otherwise have it
-queue one on its first poll, racing the test's request (409 when the worker is first)."""
 
 
 def wait_for(service: Service, job: dict[str, Any], within_s: float = 120) -> dict[str, Any]:
@@ -214,6 +211,7 @@ def test_a_worker_killed_mid_retrain_has_its_job_retried_by_the_next(
         retrain_heartbeat_seconds=HEARTBEAT_S,
         retrain_takeover_seconds=TAKEOVER_S,
         **ALWAYS_PROMOTED,
+        **NO_AUTOMATIC_RETRAIN,
     )
     try:
         # While the doomed worker's heartbeat beats, the other worker runs nothing.

@@ -16,6 +16,10 @@ from tests.processes import stop
 START_TIMEOUT_S = 120
 """The worker loads the encoder before its loops start; a busy 2-core machine is slow."""
 ROOT = Path(__file__).resolve().parents[3]
+NO_AUTOMATIC_RETRAIN = {"retrain_after_samples": 0}
+"""Settings of a worker that queues no retrain of its own: the samples a test adds before it
+starts would otherwise have it queue one on its first poll, racing the test's own request for
+one (409 when the worker is first, as on a slow run)."""
 
 
 def launch_worker(
