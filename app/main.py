@@ -16,6 +16,7 @@ from threadpoolctl import threadpool_limits
 from app.api import feedback, models, ops, recommend, recommendations, review, samples
 from app.api.review_groups import router as review_groups_router
 from app.errors import install_error_handlers
+from app.following import Follower
 from app.middleware.cors import PhotoCORSMiddleware
 from app.middleware.limits import BodyLimitMiddleware
 from app.middleware.load_shedding import LoadSheddingMiddleware
@@ -109,12 +110,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         answer_slots = CapacityLimiter(settings.answer_threads)  # made on the event loop it serves
         state = await run_in_threadpool(build_state, settings, answer_slots)
         app.state.scanhd = state
-        # What scanhd worker promotes and fits reaches this worker through the database.
-        state.registry.follow(settings.model_poll_seconds, state.checker.sync)
+        # What scanhd worker promotes and fits reaches this worker through the database, each
+        # followed in a thread of its own (app.following).
+        state.registry.follow(settings.model_poll_seconds)
+        references = Follower(
+            "checks reference follower", state.checker.sync, state.engine, state.outage
+        )
+        references.start(settings.model_poll_seconds)
         logger.info("serving", extra={"fields": {"model_loaded": state.registry.loaded}})
         try:
             yield
         finally:
+            references.stop()
             state.registry.stop()
             state.engine.dispose()
             blas.restore_original_limits()

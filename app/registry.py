@@ -11,18 +11,17 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.following import Follower
 from app.outage import OutageLog
 from flywheel.errors import ModelUnavailableError
 from flywheel.store import versions
 from flywheel.store.database import transaction
-from flywheel.store.notifications import MODEL_CHANNEL, Listener
+from flywheel.store.notifications import MODEL_CHANNEL
 from scanhd import artifact
 from scanhd.errors import ArtifactError
 from scanhd.profile import SensorProfile
@@ -49,14 +48,14 @@ class ModelRegistry:
         outage: OutageLog,
     ) -> None:
         self._sessions = sessions
-        self._outage = outage
         self._encoder_fingerprint = encoder_fingerprint
         self._profile = profile
         self._current: LoadedModel | None = None
         self._load_lock = threading.Lock()
         self._refused: set[str] = set()
-        self._stop = threading.Event()
-        self._follower: threading.Thread | None = None
+        self._follower = Follower(
+            "model follower", self.sync, sessions.kw["bind"], outage, MODEL_CHANNEL
+        )
 
     @property
     def current(self) -> LoadedModel:
@@ -113,44 +112,10 @@ class ModelRegistry:
                 return
         logger.info("now serving model version %s", active)
 
-    def follow(self, interval_s: float, *also: Callable[[], None]) -> None:
-        """Start a daemon thread that calls :meth:`sync`, then each of ``also`` (what else this
-        process follows in the database), every ``interval_s`` seconds and whenever a version
-        is activated (on PostgreSQL)."""
-        if self._follower is not None:
-            return
-        self._stop.clear()
-        # Woken at once by an activation's notification (PostgreSQL); the interval is the poll.
-        listener = Listener(self._sessions.kw["bind"], MODEL_CHANNEL, stop=self._stop).listen()
-        self._follower = threading.Thread(
-            target=self._follow,
-            args=(listener, interval_s, also),
-            name="model-follower",
-            daemon=True,
-        )
-        self._follower.start()
+    def follow(self, interval_s: float) -> None:
+        """Start a thread that calls :meth:`sync` every ``interval_s`` seconds and whenever a
+        version is activated (on PostgreSQL)."""
+        self._follower.start(interval_s)
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._follower is not None:
-            self._follower.join(timeout=5)
-            self._follower = None
-
-    def _follow(
-        self, listener: Listener, interval_s: float, also: tuple[Callable[[], None], ...]
-    ) -> None:
-        try:
-            while not self._stop.is_set():
-                listener.wait(interval_s)
-                if self._stop.is_set():
-                    return
-                try:
-                    self.sync()
-                    for sync in also:
-                        sync()
-                except SQLAlchemyError as exc:
-                    self._outage.failed("model follower", exc)
-                else:
-                    self._outage.recovered()
-        finally:
-            listener.close()
+        self._follower.stop()

@@ -8,6 +8,7 @@ import pytest
 
 from app.outage import OutageLog
 from app.registry import ModelRegistry
+from flywheel.review.store_checks import StoreChecker
 from flywheel.store import versions
 from flywheel.store.database import make_engine, session_factory, transaction, upgrade
 from flywheel.store.models import RecommendationRecord
@@ -208,3 +209,49 @@ def test_the_service_follows_an_activation_made_elsewhere(
         ):
             time.sleep(0.05)
         assert service.recommend(photo).json()["model_version"] == second_model.version
+
+
+def test_a_model_activated_while_a_checks_reference_loads_is_served_without_waiting_for_it(
+    backend: str,
+    tmp_path: Path,
+    model: Artifact,
+    second_model: Artifact,
+    photo: bytes,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A new checks reference of the default world (60 MB) took a web worker 2 s to load; a
+    model promoted meanwhile was served only after it while one thread followed both."""
+    from tests.app.service.conftest import role_keys, running
+
+    slow, loading, loaded = threading.Event(), threading.Event(), threading.Event()
+    read_reference = StoreChecker.sync
+
+    def sync(checker: StoreChecker) -> None:
+        if not slow.is_set():
+            read_reference(checker)
+            return
+        loading.set()  # a reference as slow to read as the test needs: until it ends
+        loaded.wait(ANSWERS_WAIT_S)
+
+    monkeypatch.setattr(StoreChecker, "sync", sync)
+    register(backend, model, second_model, active=model.version)
+    with running(backend, tmp_path, role_keys(backend), model_poll_seconds=0.2) as service:
+        try:
+            slow.set()
+            assert loading.wait(FOLLOW_WINDOW_S), "the reference follower did not look"
+            engine = make_engine(backend)
+            try:
+                with transaction(session_factory(engine)) as session:
+                    versions.set_active(session, second_model.version, "another replica")
+            finally:
+                engine.dispose()
+            deadline = time.monotonic() + FOLLOW_WINDOW_S
+            while (
+                service.state.registry.current.version != second_model.version
+                and time.monotonic() < deadline
+            ):
+                time.sleep(0.05)
+            assert not loaded.is_set()
+            assert service.recommend(photo).json()["model_version"] == second_model.version
+        finally:
+            loaded.set()
