@@ -189,6 +189,20 @@ def test_on_postgresql_an_activation_wakes_a_follower_long_before_its_poll(
         engine.dispose()
 
 
+def activate_elsewhere(backend: str, service: Service, version: str) -> None:
+    """Activate ``version`` as another replica would, then give ``service`` the follow window
+    to serve it."""
+    engine = make_engine(backend)
+    try:
+        with transaction(session_factory(engine)) as session:
+            versions.set_active(session, version, "another replica")
+    finally:
+        engine.dispose()
+    deadline = time.monotonic() + FOLLOW_WINDOW_S
+    while service.state.registry.current.version != version and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
 def test_the_service_follows_an_activation_made_elsewhere(
     backend: str, tmp_path: Path, model: Artifact, second_model: Artifact, photo: bytes
 ) -> None:
@@ -196,18 +210,7 @@ def test_the_service_follows_an_activation_made_elsewhere(
 
     register(backend, model, second_model, active=model.version)
     with running(backend, tmp_path, role_keys(backend), model_poll_seconds=0.2) as service:
-        engine = make_engine(backend)
-        try:
-            with transaction(session_factory(engine)) as session:
-                versions.set_active(session, second_model.version, "another replica")
-        finally:
-            engine.dispose()
-        deadline = time.monotonic() + FOLLOW_WINDOW_S
-        while (
-            service.state.registry.current.version != second_model.version
-            and time.monotonic() < deadline
-        ):
-            time.sleep(0.05)
+        activate_elsewhere(backend, service, second_model.version)
         assert service.recommend(photo).json()["model_version"] == second_model.version
 
 
@@ -239,18 +242,7 @@ def test_a_model_activated_while_a_checks_reference_loads_is_served_without_wait
         try:
             slow.set()
             assert loading.wait(FOLLOW_WINDOW_S), "the reference follower did not look"
-            engine = make_engine(backend)
-            try:
-                with transaction(session_factory(engine)) as session:
-                    versions.set_active(session, second_model.version, "another replica")
-            finally:
-                engine.dispose()
-            deadline = time.monotonic() + FOLLOW_WINDOW_S
-            while (
-                service.state.registry.current.version != second_model.version
-                and time.monotonic() < deadline
-            ):
-                time.sleep(0.05)
+            activate_elsewhere(backend, service, second_model.version)
             assert not loaded.is_set()
             assert service.recommend(photo).json()["model_version"] == second_model.version
         finally:
