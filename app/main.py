@@ -114,9 +114,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # followed in a thread of its own (app.following).
         state.registry.follow(settings.model_poll_seconds)
         references = Follower(
-            "checks reference follower", state.checker.sync, state.engine, state.outage
+            "checks reference follower",
+            state.checker.sync,
+            settings.model_poll_seconds,
+            state.engine,
+            state.outage,
         )
-        references.start(settings.model_poll_seconds)
+        references.start()
         logger.info("serving", extra={"fields": {"model_loaded": state.registry.loaded}})
         try:
             yield

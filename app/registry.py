@@ -53,9 +53,8 @@ class ModelRegistry:
         self._current: LoadedModel | None = None
         self._load_lock = threading.Lock()
         self._refused: set[str] = set()
-        self._follower = Follower(
-            "model follower", self.sync, sessions.kw["bind"], outage, MODEL_CHANNEL
-        )
+        self._outage = outage
+        self._follower: Follower | None = None
 
     @property
     def current(self) -> LoadedModel:
@@ -115,7 +114,13 @@ class ModelRegistry:
     def follow(self, interval_s: float) -> None:
         """Start a thread that calls :meth:`sync` every ``interval_s`` seconds and whenever a
         version is activated (on PostgreSQL)."""
-        self._follower.start(interval_s)
+        if self._follower is None:
+            engine = self._sessions.kw["bind"]
+            self._follower = Follower(
+                "model follower", self.sync, interval_s, engine, self._outage, MODEL_CHANNEL
+            )
+        self._follower.start()
 
     def stop(self) -> None:
-        self._follower.stop()
+        if self._follower is not None:
+            self._follower.stop()

@@ -34,11 +34,10 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future
-from dataclasses import dataclass
 
-from sqlalchemy.exc import SQLAlchemyError
 from threadpoolctl import threadpool_limits
 
+from app.following import Follower
 from app.middleware.observability import configure_logging
 from app.process_state import ProcessState, build_process_state
 from app.settings import Settings, get_settings
@@ -47,7 +46,7 @@ from flywheel.errors import ConflictError
 from flywheel.retraining import Retrainer, Started, claim, enqueue, requeue
 from flywheel.review.store_checks import StoreChecker
 from flywheel.store.models import RetrainJob
-from flywheel.store.notifications import RETRAIN_CHANNEL, Listener
+from flywheel.store.notifications import RETRAIN_CHANNEL
 from flywheel.store.retrain_jobs import settled_since_last_start
 from flywheel.store.vocabulary import RetrainKind
 from scanhd.encoders.cache import EmbeddingCache
@@ -59,23 +58,9 @@ POLL_S = 1.0
 BACKOFF_MAX_S = 30.0
 """Longest wait between a loop's attempts while they fail: a retrain that starts 30 s late loses
 nothing."""
-STOP_WAIT_S = 5.0
-"""How long a stopping worker waits for a loop to finish its step (a triage, a query)."""
 NICENESS = 10
 """The background work's CPU priority below the web workers': a fit must not slow their
 answers."""
-
-
-@dataclass(frozen=True)
-class Loop:
-    name: str
-    step: Callable[[], object]
-    every: float
-    """The poll interval (seconds)."""
-    channel: str | None = None
-    """The notification that wakes the loop before its poll (PostgreSQL)."""
-    background: bool = True
-    """Whether the loop's thread runs at :data:`NICENESS`."""
 
 
 def lower_priority() -> None:
@@ -107,26 +92,25 @@ class FlywheelWorker:
         self._lock = threading.Lock()
         self._current: Started | None = None
         self._last_finished = time.monotonic()
-        self._threads: list[threading.Thread] = []
+        self._loops: list[Follower] = []
 
     def start(self) -> None:
         """Warm up, then start the loops: ``worker running`` in the log says it is warm."""
         warmed_from = time.monotonic()
         prepared = self.warm_up()
-        loops = [
-            Loop("retrain", self.retrain_step, POLL_S, RETRAIN_CHANNEL, background=False),
-            Loop("consistency reference", self.reference_step, POLL_S),
-            Loop("live review triage", self.triage.run, self._settings.review_live_poll_seconds),
+        self._loops = [
+            # At the web workers' priority: a verdict waits for its incremental retrain.
+            self._loop("retrain", self.retrain_step, POLL_S, RETRAIN_CHANNEL),
+            self._loop("consistency reference", self.reference_step, POLL_S, background=True),
+            self._loop(
+                "live review triage",
+                self.triage.run,
+                self._settings.review_live_poll_seconds,
+                background=True,
+            ),
         ]
-        for loop in loops:
-            listener = None
-            if loop.channel is not None:
-                listener = Listener(self._base.engine, loop.channel, stop=self._stop).listen()
-            thread = threading.Thread(
-                target=self._loop, args=(loop, listener), name=loop.name, daemon=True
-            )
-            thread.start()
-            self._threads.append(thread)
+        for follower in self._loops:
+            follower.start()
         logger.info(
             "worker running",
             extra={
@@ -156,9 +140,9 @@ class FlywheelWorker:
         if started is not None:
             requeue(self._base.sessions, started)
             logger.info("retrain job %s returned to the queue", started.job_id)
-        for thread in self._threads:
+        for follower in self._loops:
             # A retrain cut short this way can store nothing; its thread is not waited for.
-            thread.join(timeout=STOP_WAIT_S)
+            follower.stop()
 
     def retrain_step(self) -> None:
         """Run the next queued retrain (queueing one first when the trigger's policy says so)."""
@@ -223,29 +207,27 @@ class FlywheelWorker:
         threading.Thread(target=run, name="full retrain", daemon=True).start()
         return outcome.result()
 
-    def _loop(self, loop: Loop, listener: Listener | None) -> None:
-        if loop.background:
-            lower_priority()
-        wait = self._stop.wait if listener is None else listener.wait
-        backoff = 0.0
-        try:
-            while True:
-                wait(backoff or loop.every)
-                if self._stop.is_set():
-                    return
-                try:
-                    loop.step()
-                    self._base.outage.recovered()
-                    backoff = 0.0
-                except SQLAlchemyError as exc:
-                    self._base.outage.failed(loop.name, exc)
-                    backoff = min(2 * backoff or loop.every, BACKOFF_MAX_S)
-                except Exception:
-                    logger.exception("%s failed", loop.name)
-                    backoff = min(2 * backoff or loop.every, BACKOFF_MAX_S)
-        finally:
-            if listener is not None:
-                listener.close()
+    def _loop(
+        self,
+        name: str,
+        step: Callable[[], object],
+        every: float,
+        *channels: str,
+        background: bool = False,
+    ) -> Follower:
+        """A loop of this worker: stopped with it, backing off while it fails, at
+        :data:`NICENESS` when ``background``."""
+        return Follower(
+            name,
+            step,
+            every,
+            self._base.engine,
+            self._base.outage,
+            *channels,
+            stop=self._stop,
+            backoff_max_s=BACKOFF_MAX_S,
+            prepare_thread=lower_priority if background else None,
+        )
 
     def _due(self) -> bool:
         settings = self._settings

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import logging
 import threading
 import time
@@ -35,10 +36,10 @@ def test_a_follower_stuck_in_its_call_holds_up_no_other(engine: Engine) -> None:
         stuck.set()
         release.wait(WITHIN_S)
 
-    slow = Follower("slow", stuck_call, engine, outage)
-    quick = Follower("quick", other_called.set, engine, outage)
-    slow.start(INTERVAL_S)
-    quick.start(INTERVAL_S)
+    slow = Follower("slow", stuck_call, INTERVAL_S, engine, outage)
+    quick = Follower("quick", other_called.set, INTERVAL_S, engine, outage)
+    slow.start()
+    quick.start()
     try:
         assert stuck.wait(WITHIN_S)
         other_called.clear()
@@ -63,9 +64,9 @@ def test_a_follower_goes_on_after_a_failed_call_and_reports_a_database_error_as_
             raise failures.pop(0)
         called_after.set()
 
-    follower = Follower("reference follower", call, engine, OutageLog(60))
+    follower = Follower("reference follower", call, INTERVAL_S, engine, OutageLog(60))
     with caplog.at_level(logging.INFO):
-        follower.start(INTERVAL_S)
+        follower.start()
         try:
             assert called_after.wait(WITHIN_S), "the follower stopped after a failed call"
         finally:
@@ -78,8 +79,10 @@ def test_a_follower_goes_on_after_a_failed_call_and_reports_a_database_error_as_
 
 def test_a_stopped_follower_calls_no_more(engine: Engine) -> None:
     calls: list[float] = []
-    follower = Follower("counted", lambda: calls.append(time.monotonic()), engine, OutageLog(60))
-    follower.start(INTERVAL_S)
+    follower = Follower(
+        "counted", lambda: calls.append(time.monotonic()), INTERVAL_S, engine, OutageLog(60)
+    )
+    follower.start()
     deadline = time.monotonic() + WITHIN_S
     while not calls and time.monotonic() < deadline:
         time.sleep(INTERVAL_S)
@@ -87,3 +90,26 @@ def test_a_stopped_follower_calls_no_more(engine: Engine) -> None:
     stopped_at = len(calls)
     time.sleep(5 * INTERVAL_S)
     assert calls and len(calls) == stopped_at
+
+
+def test_with_a_backoff_each_failed_call_doubles_the_wait_up_to_its_bound(engine: Engine) -> None:
+    calls: list[float] = []
+    six = threading.Event()
+
+    def failing() -> None:
+        calls.append(time.monotonic())
+        if len(calls) == 6:
+            six.set()
+        raise OperationalError("SELECT 1", {}, Exception("connection refused"))
+
+    follower = Follower("failing", failing, 0.01, engine, OutageLog(60), backoff_max_s=0.08)
+    follower.start()
+    try:
+        assert six.wait(WITHIN_S)
+    finally:
+        follower.stop()
+    gaps = [later - earlier for earlier, later in itertools.pairwise(calls[:6])]
+    # After failures 1 to 5: the interval, twice it, four times, then the bound (a wait is never
+    # much shorter than asked).
+    wanted = [0.01, 0.02, 0.04, 0.08, 0.08]
+    assert all(gap >= bound - 0.005 for gap, bound in zip(gaps, wanted, strict=True)), gaps
